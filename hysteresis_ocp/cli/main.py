@@ -1,0 +1,35 @@
+"""``hocp``: command-line entry point. Bad input ends in one line on stderr and exit 2."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import USER_ERRORS
+from . import simulate
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hocp", description="Model-based control of hysteretic smart-material "
+                "actuators: simulate the virtual rig, compute optimal open-loop inputs.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    simulate.add_parser(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except USER_ERRORS as exc:
+        print(f"hocp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

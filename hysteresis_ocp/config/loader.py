@@ -1,0 +1,114 @@
+"""Reading configs: YAML with YAML-1.2 floats, validation to one-line errors, packaged files."""
+from __future__ import annotations
+
+import re
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from .schema import ActuatorConfig
+
+
+class ConfigError(ValueError):
+    """A config or input file that cannot be used; the message is one line naming the
+    file, the key path and what is allowed."""
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads 1e-4 and 190e3 as floats (PyYAML's YAML 1.1 would not)."""
+
+
+_FLOAT = re.compile(r"^[-+]?(?:\d[\d_]*)?(?:\.\d*)?(?:[eE][-+]?\d+)?$|^[-+]?\.(?:inf|Inf|INF)$"
+                    r"|^\.(?:nan|NaN|NAN)$")
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+_INT = re.compile(r"^[-+]?\d+$")
+
+
+def _construct_number(loader, node):
+    text = loader.construct_scalar(node)
+    if _INT.match(text):
+        return int(text)
+    return float(text.replace("_", ""))
+
+
+_Loader.add_constructor("tag:yaml.org,2002:float", _construct_number)
+
+
+def read_yaml(path: str | Path) -> Any:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark else ""
+        raise ConfigError(f"{path}:{where} not valid YAML ({getattr(exc, 'problem', exc)})") from None
+
+
+def format_validation_error(source: str, err: ValidationError) -> str:
+    """The first error of a pydantic validation as one line: file: key.path: what is wrong."""
+    e = err.errors()[0]
+    loc = ".".join(str(p) for p in e["loc"] if not _is_union_tag(p))
+    kind, msg = e["type"], e["msg"]
+    if kind == "extra_forbidden":
+        msg = "unknown key"
+    elif kind == "missing":
+        msg = "missing key"
+    elif "input" in e and kind not in ("model_type", "union_tag_invalid"):
+        msg = f"{msg} (got {e['input']!r})"
+    if e.get("ctx", {}).get("error"):
+        msg = str(e["ctx"]["error"])
+    n = err.error_count()
+    more = f" (+{n - 1} more)" if n > 1 else ""
+    return f"{source}: {loc or '<top>'}: {msg}{more}"
+
+
+def _is_union_tag(p) -> bool:
+    return p in ("lognormal", "normal", "tabulated")
+
+
+def validate_config(data: Any, source: str = "<config>") -> ActuatorConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping of sections at the top level")
+    try:
+        return ActuatorConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(source, err)) from None
+
+
+def load_config(path: str | Path) -> ActuatorConfig:
+    """Load and validate an actuator config; ``path`` may name a packaged config."""
+    path = resolve_config_path(path)
+    return validate_config(read_yaml(path), str(path))
+
+
+def packaged_config_dir() -> Path:
+    """The configs shipped with the package (``configs/`` of a source checkout)."""
+    installed = resources.files("hysteresis_ocp") / "configs"
+    if installed.is_dir():
+        return Path(str(installed))
+    return Path(__file__).resolve().parents[2] / "configs"
+
+
+DEFAULT_CONFIG = "oty77.yaml"
+
+
+def resolve_config_path(path: str | Path | None) -> Path:
+    """A config path as given, or the packaged config of that name."""
+    if path is None:
+        path = DEFAULT_CONFIG
+    p = Path(path)
+    if p.exists():
+        return p
+    packaged = packaged_config_dir() / p.name
+    if p.parent == Path(".") and packaged.exists():
+        return packaged
+    raise ConfigError(f"{path}: no such config file (packaged configs: "
+                      f"{', '.join(sorted(q.name for q in packaged_config_dir().glob('*.yaml')))})")

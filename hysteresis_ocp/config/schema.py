@@ -1,0 +1,190 @@
+"""The actuator-and-rig configuration: every physical parameter, its unit and meaning.
+
+SI units throughout; a key whose number could be misread carries its unit in its name.
+Sources of the default values are in ``docs/model.md``. Models are frozen and reject
+unknown keys, so a typo is an error and not a silently ignored setting.
+"""
+from __future__ import annotations
+
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+
+
+class Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+# --- constitutive law ------------------------------------------------------------------
+class LogNormalDensity(Section):
+    type: Literal["lognormal"]
+    median_A_per_m: Pos = Field(description="median coercive field, A/m")
+    sigma: Pos = Field(description="shape (standard deviation of log Hc), dimensionless")
+    span_std: Pos = Field(4.0, description="grid half-width in standard deviations")
+
+
+class NormalDensity(Section):
+    type: Literal["normal"]
+    mean_A_per_m: float = Field(0.0, description="mean interaction field, A/m")
+    std_A_per_m: Pos = Field(description="standard deviation of interaction field, A/m")
+    span_std: Pos = Field(4.0, description="grid half-width in standard deviations")
+
+
+class TabulatedDensity(Section):
+    type: Literal["tabulated"]
+    points_A_per_m: list[float] = Field(min_length=2, description="increasing field points, A/m")
+    values: list[NonNeg] = Field(min_length=2, description="density at the points (any scale)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if len(self.points_A_per_m) != len(self.values):
+            raise ValueError("points_A_per_m and values must have the same length")
+        if any(b <= a for a, b in zip(self.points_A_per_m, self.points_A_per_m[1:])):
+            raise ValueError("points_A_per_m must be strictly increasing")
+        if sum(self.values) <= 0:
+            raise ValueError("values must not all be zero")
+        return self
+
+
+Density = Annotated[Union[LogNormalDensity, NormalDensity, TabulatedDensity],
+                    Field(discriminator="type")]
+
+
+class Grid(Section):
+    n_coercive: int = Field(ge=1, le=400, description="quadrature points in Hc")
+    n_interaction: int = Field(ge=1, le=400, description="quadrature points in HI")
+
+
+class Material(Section):
+    """Homogenized energy model (Table 1 and the densities)."""
+
+    chi_m: Pos = Field(description="reversible susceptibility 1/eta, dimensionless")
+    M_R_A_per_m: Pos = Field(description="local remanent magnetization, A/m")
+    gamma_m_s2_per_kg: Pos = Field(description="V/(kT) in SI units, m s^2/kg")
+    tau_s: Pos = Field(description="relaxation time, s")
+    kernel: Literal["rate_dependent", "rate_independent", "reversible"] = Field(
+        "rate_dependent", description="rate_independent: relays (gamma -> inf); "
+        "reversible: hysteresis off, M = chi_m H + const")
+    thermal_average: bool = Field(True, description="Boltzmann well averages (7)")
+    coercive: Density
+    interaction: Density
+    grid: Grid
+
+
+# --- actuator ----------------------------------------------------------------------------
+class Geometry(Section):
+    length_m: Pos = Field(description="rod length l, m")
+    area_m2: Pos = Field(description="rod cross-section A, m^2")
+
+
+class Coil(Section):
+    turns_per_m: Pos = Field(description="N/l: field per coil current, (A/m)/A")
+    resistance_ohm: Pos = Field(description="series resistance of coil and leads, ohm")
+    bias_field_A_per_m: float = Field(description="permanent-magnet bias field, A/m")
+    current_rating_A_rms: Pos = Field(description="coil rating, A rms")
+
+
+class Force(Section):
+    a1_N_per_A_m: float = Field(description="piezomagnetic coefficient a1, N/(A m)")
+    a2_N_m2_per_A2: float = Field(0.0, description="magnetostrictive coefficient a2, N m^2/A^2")
+    M_ref_A_per_m: float = Field(description="reference (bias) magnetization M^r in (11), A/m")
+
+
+class Lumped(Section):
+    stiffness_N_per_m: Pos
+    mass_kg: Pos
+    damping_N_s_per_m: NonNeg
+
+
+class Rod(Section):
+    """Distributed rod (10)-(13), linear finite elements, fixed at x = 0, load at x = l."""
+
+    youngs_modulus_Pa: Pos
+    density_kg_per_m3: Pos
+    damping_Pa_s: NonNeg = Field(description="Kelvin-Voigt coefficient c_D in (11), Pa s")
+    tip_stiffness_N_per_m: NonNeg = Field(description="k_L in (13)")
+    tip_damping_N_s_per_m: NonNeg = Field(description="c_L in (13)")
+    tip_mass_kg: NonNeg = Field(description="m_L in (13)")
+    n_elements: int = Field(ge=1, le=200)
+
+
+class Structure(Section):
+    model: Literal["lumped", "rod"]
+    lumped: Optional[Lumped] = None
+    rod: Optional[Rod] = None
+
+    @model_validator(mode="after")
+    def _selected_present(self):
+        if getattr(self, self.model) is None:
+            raise ValueError(f"model is '{self.model}' but section '{self.model}' is missing")
+        return self
+
+
+# --- rig -------------------------------------------------------------------------------
+class Converter(Section):
+    bits: int = Field(ge=1, le=32)
+    range_V: Pos = Field(description="full scale is -range_V .. +range_V")
+
+
+class Filter(Section):
+    gain_V_per_V: Pos
+    bandwidth_Hz: Pos = Field(description="first-order low-pass corner, Hz")
+
+
+class CurrentMonitor(Section):
+    A_per_V: Pos = Field(description="amperes per monitor volt")
+
+
+class Probe(Section):
+    m_per_V: Pos = Field(description="displacement per probe volt, m/V")
+    bandwidth_Hz: Pos
+
+
+class Noise(Section):
+    displacement_V_rms: NonNeg = Field(0.0, description="at the ADC input, V rms")
+    current_V_rms: NonNeg = Field(0.0, description="at the ADC input, V rms")
+    seed: int = 0
+
+
+class Rig(Section):
+    sample_rate_Hz: Pos
+    dac: Converter
+    amplifier: Filter
+    current_monitor: CurrentMonitor
+    probe: Probe
+    signal_amplifier: Filter
+    adc: Converter
+    noise: Noise = Noise()
+
+
+class Magnetization(Section):
+    frequency_Hz: Pos
+    amplitude_V: float = Field(description="DAC volts")
+    cycles: Pos = Field(description="number of sine cycles (0.5: a half cycle)")
+
+
+class Protocol(Section):
+    """Section 5: a magnetization half cycle before the drive, then remnant subtraction."""
+
+    magnetization: Optional[Magnetization]
+    subtract_remnant: bool = True
+
+
+class ActuatorConfig(Section):
+    """A complete actuator and test rig: the design model or the plant."""
+
+    name: str
+    description: str = ""
+    material: Material
+    geometry: Geometry
+    coil: Coil
+    force: Force
+    structure: Structure
+    rig: Rig
+    protocol: Protocol
+    initial_state: Literal["virgin", "positive", "negative"] = Field(
+        "virgin", description="moment fractions before the protocol: virgin (1/2) or "
+        "saturated, each then settled in the bias field")

@@ -1,0 +1,1 @@
+"""Experiments on the virtual rig: protocols, output files, figures."""

@@ -1,0 +1,80 @@
+"""Result files: output folders that never overwrite silently, CSV and JSON, input CSVs."""
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+
+def prepare_output_dir(path: str | Path, force: bool) -> Path:
+    """Create the output folder; refuse to reuse a non-empty one unless ``force``."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"--out {path}: exists and is not a folder")
+    if path.exists() and any(path.iterdir()):
+        if not force:
+            raise InputError(f"--out {path}: folder already holds results; "
+                             "choose another --out or pass --force to replace them")
+        shutil.rmtree(path)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
+    """Columns of equal length to a CSV with a header row (names carry units)."""
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[n], float) for n in names])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for row in data:
+            w.writerow(f"{v:.10g}" for v in row)
+
+
+def write_json(path: Path, obj) -> None:
+    path.write_text(json.dumps(obj, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int = 2) -> np.ndarray:
+    """One column of a CSV of samples spaced dt apart (checked against a t_s column if any)."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    if not rows:
+        raise InputError(f"{path}: empty file")
+    header = [h.strip() for h in rows[0]]
+    if column not in header:
+        raise InputError(f"{path}: no column '{column}' (columns: {', '.join(header)})")
+    try:
+        data = np.array([[float(v) for v in r] for r in rows[1:] if r], float)
+    except ValueError:
+        raise InputError(f"{path}: non-numeric value below the header") from None
+    if data.ndim != 2 or data.shape[0] < min_samples:
+        raise InputError(f"{path}: needs at least {min_samples} samples")
+    if data.shape[1] != len(header):
+        raise InputError(f"{path}: rows have {data.shape[1]} values, header has {len(header)}")
+    values = data[:, header.index(column)]
+    if not np.all(np.isfinite(data)):
+        raise InputError(f"{path}: contains NaN or infinite values")
+    if "t_s" in header:
+        steps = np.diff(data[:, header.index("t_s")])
+        if np.max(np.abs(steps - dt)) > 1e-6 * dt:
+            raise InputError(f"{path}: t_s must be uniformly spaced at the rig's sample "
+                             f"period {dt:g} s (found steps {steps.min():g}..{steps.max():g} s)")
+    return values

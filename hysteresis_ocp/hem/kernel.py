@@ -1,0 +1,126 @@
+"""The rate-dependent 180-degree HEM kernel (paper Section 3.1, model-notes section 1).
+
+A kernel is one mesoscopic element with coercive field ``Hc`` seen through an interaction
+field ``HI``: its effective field is ``He = H + HI``. Its state is ``x``, the fraction of
+moments in the positive well. Everything here is written once, as CasADi expressions that
+act elementwise on vectors of kernels, and serves the simulator, the optimizer and the fit.
+
+Units and convention (as in hemtool and Braun & Smith): the permeability is absorbed into
+the energy, so fields and magnetizations share one unit (A/m for a magnet; V/m and C/m^2
+scaled alike for a ferroelectric), ``eta`` is the inverse reversible susceptibility
+dH/dM after switching (dimensionless) and ``gamma`` = V/(kT) in 1/(field unit)^2. For a
+magnet with SI gamma (m s^2/kg), ``gamma = mu0 * gamma_SI``.
+
+Piecewise-quadratic Helmholtz energy (2) with Gibbs energy G = psi(M) - He M. Wells:
+``M+ = He/eta + M_R``, ``M- = He/eta - M_R``; coercive field ``Hc = eta (M_R - M_I)``.
+Switching likelihoods (exact for (2), see tests):
+
+    p(+-) = (1/tau) sqrt(2 gamma eta / pi) / erfcx(z1),   z1 = -a (He + Hc)
+    p(-+) = (1/tau) sqrt(2 gamma eta / pi) / erfcx(z2),   z2 = -a (Hc - He)
+    a = sqrt(gamma / (2 eta))
+
+and the Boltzmann averages (7) of the wells, the truncated-Gaussian means
+
+    <M+> = M+ + s / erfcx(z1),   <M-> = M- - s / erfcx(z2),   s = sqrt(2 / (pi gamma eta)).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ..special import log_erfcx, sigmoid
+
+MODES = ("rate_dependent", "rate_independent", "reversible")
+
+
+@dataclass(frozen=True)
+class KernelParameters:
+    """Parameters of the 180-degree kernel, in the absorbed-permeability convention.
+
+    eta: inverse reversible susceptibility dH/dM (dimensionless).
+    M_R: local remanence (field units, A/m for a magnet).
+    gamma: V/(kT) times the permeability, 1/(field unit)^2.
+    tau: relaxation time, s.
+    thermal_average: use the exact Boltzmann well averages (7) instead of the well minima.
+    mode: "rate_dependent" (the kernel above); "rate_independent", its gamma -> infinity
+        limit, a relay with reversible slope (not differentiable: for plants, not for
+        optimizers); "reversible", hysteresis off: fractions frozen, M linear in H.
+    """
+
+    eta: float
+    M_R: float
+    gamma: float
+    tau: float
+    thermal_average: bool = True
+    mode: str = "rate_dependent"
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"kernel mode must be one of {MODES}, not {self.mode!r}")
+
+    @property
+    def a(self) -> float:
+        """Scale of the erfcx argument, 1/(field unit)."""
+        return math.sqrt(self.gamma / (2 * self.eta))
+
+    @property
+    def rate_prefactor(self) -> float:
+        """(1/tau) sqrt(2 gamma eta / pi), 1/s."""
+        return math.sqrt(2 * self.gamma * self.eta / math.pi) / self.tau
+
+    @property
+    def thermal_scale(self) -> float:
+        """s = sqrt(2/(pi gamma eta)), field units: width scale of the well averages."""
+        return math.sqrt(2 / (math.pi * self.gamma * self.eta))
+
+
+def log_inverse_erfcx_args(He, Hc, p: KernelParameters):
+    """(lg1, lg2) = (-log erfcx(z1), -log erfcx(z2)), the parameter-free parts of the
+    log-likelihoods: log p(+-) = log(rate_prefactor) + lg1, likewise p(-+) with lg2."""
+    z1 = -p.a * (He + Hc)
+    z2 = -p.a * (Hc - He)
+    return -log_erfcx(z1), -log_erfcx(z2)
+
+
+def switching_rates(He, Hc, p: KernelParameters):
+    """Likelihoods (p(+-), p(-+)) in 1/s. For reports and tests; the step uses logs."""
+    lg1, lg2 = log_inverse_erfcx_args(He, Hc, p)
+    return p.rate_prefactor * ca.exp(lg1), p.rate_prefactor * ca.exp(lg2)
+
+
+def fraction_step(x, He, Hc, dt, p: KernelParameters):
+    """Positive-moment fraction after a step of length dt (s) with He frozen over the step.
+
+    Exact solution of dx/dt = -p(+-) x + p(-+) (1 - x) for constant rates:
+    x' = x_eq + (x - x_eq) exp(-(p(+-) + p(-+)) dt). Unconditionally stable and smooth; the
+    equilibrium is a logistic function of the log-rate difference, so it stays defined
+    when both rates underflow (deep inside the hysteresis band the fraction is frozen).
+    """
+    if p.mode == "reversible":
+        return x
+    if p.mode == "rate_independent":
+        return relaxed_fraction(x, He, Hc)
+    lg1, lg2 = log_inverse_erfcx_args(He, Hc, p)
+    x_eq = sigmoid(lg2 - lg1)
+    decay = ca.exp(-p.rate_prefactor * dt * (ca.exp(lg1) + ca.exp(lg2)))
+    return x_eq + (x - x_eq) * decay
+
+
+def local_magnetization(x, He, Hc, p: KernelParameters):
+    """Kernel magnetization x <M+> + (1 - x) <M->, in field units."""
+    rev = He / p.eta
+    if p.mode != "rate_dependent" or not p.thermal_average:
+        return rev + p.M_R * (2 * x - 1)
+    lg1, lg2 = log_inverse_erfcx_args(He, Hc, p)
+    s = p.thermal_scale
+    return rev + x * (p.M_R + s * ca.exp(lg1)) - (1 - x) * (p.M_R + s * ca.exp(lg2))
+
+
+def relaxed_fraction(x, He, Hc):
+    """Fraction after a long exposure to He with a sharp kernel: the relay rule.
+
+    It is the rate-independent (gamma -> infinity) kernel, and also sets initial states
+    (a virgin rod, x = 1/2, settled in the bias field)."""
+    return ca.if_else(He > Hc, 1, ca.if_else(He < -Hc, 0, x))

@@ -1,0 +1,99 @@
+"""Macroscopic homogenized energy model (8) on a fixed quadrature grid.
+
+``M = sum_k w_k [x_k <M+>_k + (1 - x_k) <M->_k]`` over kernels k = (Hc_j, HI_l) of the
+outer-product grid of a coercive and an interaction density. The state is the vector of
+positive-moment fractions x (one per kernel).
+
+Library use, independent of any actuator::
+
+    hem = HEM(KernelParameters(eta=1/3.3, M_R=190e3, gamma=154.6, tau=1.15e-4),
+              LogNormal(median=3e3, sigma=0.5), Normal(mean=0, std=20e3), 8, 8)
+    result = hem.simulate(H_samples, dt=1e-4)    # result.M, result.x_final
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from .kernel import KernelParameters, fraction_step, local_magnetization, relaxed_fraction
+
+
+@dataclass
+class HEMResult:
+    """Magnetization history M (field units, one value per field sample) and the fractions
+    after the last sample (x_final, one per kernel)."""
+
+    M: np.ndarray
+    x_final: np.ndarray
+
+
+class HEM:
+    """Homogenized energy model: kernel parameters, densities and grid sizes.
+
+    Densities provide ``rule(n) -> (nodes, weights)``; nodes may be CasADi symbols (for
+    fitting), in which case use the expression methods and build Functions with the
+    symbols as inputs.
+    """
+
+    def __init__(self, kernel: KernelParameters, coercive, interaction,
+                 n_coercive: int, n_interaction: int):
+        self.kernel = kernel
+        hc, wc = coercive.rule(n_coercive)
+        hi, wi = interaction.rule(n_interaction)
+        ones_i, ones_c = ca.DM.ones(n_interaction), ca.DM.ones(n_coercive)
+        self.Hc = ca.kron(_column(hc), ones_i)
+        self.HI = ca.kron(ones_c, _column(hi))
+        self.weights = np.outer(wc, wi).ravel()
+        self.n = n_coercive * n_interaction
+
+    # --- expressions (one source for simulator, optimizer and fit) -------------------
+    def step(self, x, H, dt):
+        """Fractions after a step of dt (s) at field H (held at its end-of-step value)."""
+        return fraction_step(x, H + self.HI, self.Hc, dt, self.kernel)
+
+    def magnetization(self, x, H):
+        """Macroscopic magnetization at field H with fractions x."""
+        M_local = local_magnetization(x, H + self.HI, self.Hc, self.kernel)
+        return ca.dot(ca.DM(self.weights), M_local)
+
+    # --- numeric helpers ---------------------------------------------------------------
+    def relaxed_state(self, H: float, x=None) -> np.ndarray:
+        """Fractions after settling at field H from x (default: virgin, x = 1/2)."""
+        x = 0.5 * np.ones(self.n) if x is None else np.asarray(x, float)
+        return np.array(ca.evalf(relaxed_fraction(ca.DM(x), H + self.HI, self.Hc))).ravel()
+
+    @cached_property
+    def step_function(self) -> ca.Function:
+        """hem_step(x, H, dt) -> (x', M'), with M' the magnetization after the step."""
+        x, H, dt = ca.SX.sym("x", self.n), ca.SX.sym("H"), ca.SX.sym("dt")
+        x_new = self.step(x, H, dt)
+        return ca.Function("hem_step", [x, H, dt], [x_new, self.magnetization(x_new, H)],
+                           ["x", "H", "dt"], ["x_next", "M"])
+
+    @cached_property
+    def magnetization_function(self) -> ca.Function:
+        x, H = ca.SX.sym("x", self.n), ca.SX.sym("H")
+        return ca.Function("hem_M", [x, H], [self.magnetization(x, H)], ["x", "H"], ["M"])
+
+    def simulate(self, H, dt: float, x0=None) -> HEMResult:
+        """Magnetization history for field samples H (A/m) spaced dt (s) apart.
+
+        x0 are the fractions at the first sample (default: virgin rod settled at H[0]);
+        each later sample advances the fractions over dt with the field at that sample.
+        """
+        H = np.asarray(H, float).ravel()
+        x0 = self.relaxed_state(H[0]) if x0 is None else np.asarray(x0, float)
+        M0 = float(self.magnetization_function(x0, H[0]))
+        if H.size == 1:
+            return HEMResult(np.array([M0]), x0)
+        run = self.step_function.mapaccum(H.size - 1)
+        X, M = run(x0, H[1:].reshape(1, -1), dt)
+        return HEMResult(np.concatenate([[M0], np.array(M).ravel()]),
+                         np.array(X[:, -1]).ravel())
+
+
+def _column(v):
+    return v if isinstance(v, (ca.SX, ca.MX)) else ca.DM(np.asarray(v, float))

@@ -1,0 +1,171 @@
+"""The virtual actuator and rig: one CasADi step function per sample, run with mapaccum.
+
+Signal path per sample (10 kHz):
+DAC (quantize, hold) -> amplifier (first order) -> coil + HEM (implicit flux balance)
+-> force (11) -> structure + probe + signal amplifier (exact first-order-hold
+discretization) -> ADC (noise, quantize). The current monitor feeds the same ADC.
+
+State vector, in order: i (A), lambda (Wb-turns), M (A/m), v_amp (V), x (HEM fractions),
+z (structure and sensor states). M is the magnetization at the start of the step, the
+memory of the first-order hold of the force.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from ..config.schema import ActuatorConfig
+from . import chain
+from .coil import CoilModel
+from .material import build_hem
+from .structure import StateSpace, foh_discretize, magnetostrictive_force, structure_state_space
+
+OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas")
+
+
+@dataclass
+class Layout:
+    """Index ranges of the plant state vector."""
+
+    n_hem: int
+    n_z: int
+
+    i: int = 0
+    lam: int = 1
+    M: int = 2
+    v_amp: int = 3
+
+    @property
+    def x(self) -> slice:
+        return slice(4, 4 + self.n_hem)
+
+    @property
+    def z(self) -> slice:
+        return slice(4 + self.n_hem, 4 + self.n_hem + self.n_z)
+
+    @property
+    def size(self) -> int:
+        return 4 + self.n_hem + self.n_z
+
+
+@dataclass
+class SimulationResult:
+    """Sampled signals of a run (SI units), one row per sample instant t[k] = k dt.
+
+    Sample 0 is the initial state; V_dac[k] is the voltage held over (t[k], t[k+1]]; the
+    other signals are values at t[k]. ``state`` is the plant state after the last sample."""
+
+    t: np.ndarray
+    signals: dict
+    state: np.ndarray = field(repr=False)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+
+class Actuator:
+    """Plant built from an :class:`ActuatorConfig` (design model or virtual rig)."""
+
+    def __init__(self, cfg: ActuatorConfig, newton_iterations: int = 6, quantize: bool = True):
+        self.cfg = cfg
+        self.dt = 1.0 / cfg.rig.sample_rate_Hz
+        self.hem = build_hem(cfg.material)
+        self.coil = CoilModel(cfg, self.hem)
+        self.structure = structure_state_space(cfg)
+        self.sensor = chain.sensor_state_space(cfg.rig)
+        self.mech = self.structure.series(self.sensor)
+        self.newton_iterations = newton_iterations
+        self.quantize = quantize
+        self.layout = Layout(self.hem.n, self.mech.n)
+        self.Phi, self.G0, self.G1 = foh_discretize(self.mech, self.dt)
+        self.C_y = np.hstack([self.structure.C, np.zeros((1, self.sensor.n))])
+        self.C_v = self.mech.C
+
+    # --- state ---------------------------------------------------------------------------
+    def initial_state(self) -> np.ndarray:
+        """Rod at rest in the bias field, zero current, fractions per ``initial_state``."""
+        H = self.coil.H_bias
+        start = {"virgin": 0.5, "positive": 1.0, "negative": 0.0}[self.cfg.initial_state]
+        x = self.hem.relaxed_state(H, start * np.ones(self.hem.n))
+        M = float(self.hem.magnetization_function(x, H))
+        F = float(magnetostrictive_force(M, self.cfg))
+        z = -np.linalg.solve(self.mech.A, self.mech.B).ravel() * F
+        s = np.zeros(self.layout.size)
+        L = self.layout
+        s[L.lam], s[L.M], s[L.x], s[L.z] = self.coil.flux(H, M), M, x, z
+        return s
+
+    # --- one sample -----------------------------------------------------------------------
+    def step_expr(self, s, u, noise):
+        """State after one sample and the sample's outputs (CasADi expressions)."""
+        L, rig, dt = self.layout, self.cfg.rig, self.dt
+        i, lam, M, v_amp = s[L.i], s[L.lam], s[L.M], s[L.v_amp]
+        x, z = s[L.x], s[L.z]
+        u_held = chain.quantize(u, rig.dac) if self.quantize else u
+        v_end, v_mean = chain.amplifier_step(v_amp, u_held, rig.amplifier, dt)
+        H_new = self.coil.solve_field(lam, i, x, v_mean, dt, self.newton_iterations)
+        x_new = self.hem.step(x, H_new, dt)
+        M_new = self.hem.magnetization(x_new, H_new)
+        i_new = self.coil.current(H_new)
+        lam_new = lam + dt * v_mean - 0.5 * dt * self.coil.R * (i + i_new)
+        F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
+        z_new = ca.mtimes(ca.DM(self.Phi), z) + ca.DM(self.G0) * F + ca.DM(self.G1) * F_new
+        s_new = ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new)
+        v_y = ca.mtimes(ca.DM(self.C_v), z_new) + noise[0]
+        v_i = chain.adc_from_current(i_new, rig) + noise[1]
+        if self.quantize:
+            v_y, v_i = chain.quantize(v_y, rig.adc), chain.quantize(v_i, rig.adc)
+        out = ca.vertcat(u_held, v_mean, i_new, H_new, M_new,
+                         ca.mtimes(ca.DM(self.C_y), z_new),
+                         chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig))
+        return s_new, out
+
+    @cached_property
+    def step_function(self) -> ca.Function:
+        """plant_step(s, u, noise) -> (s_next, outputs); outputs named in ``OUTPUTS``."""
+        s, u, noise = ca.SX.sym("s", self.layout.size), ca.SX.sym("u"), ca.SX.sym("noise", 2)
+        s_new, out = self.step_expr(s, u, noise)
+        return ca.Function("plant_step", [s, u, noise], [s_new, out],
+                           ["s", "u", "noise"], ["s_next", "out"])
+
+    def _runner(self, n: int) -> ca.Function:
+        cache = self.__dict__.setdefault("_runners", {})
+        if n not in cache:
+            cache[n] = self.step_function.mapaccum(n)
+        return cache[n]
+
+    def noise(self, n: int) -> np.ndarray:
+        """Seeded sensor noise at the ADC inputs (V), shape (2, n)."""
+        nz = self.cfg.rig.noise
+        if nz.displacement_V_rms == 0 and nz.current_V_rms == 0:
+            return np.zeros((2, n))
+        rng = np.random.default_rng(nz.seed)
+        return rng.standard_normal((2, n)) * np.array([[nz.displacement_V_rms], [nz.current_V_rms]])
+
+    def outputs_at(self, s: np.ndarray) -> dict:
+        """Noise-free outputs of a state (the sample-0 row of a run)."""
+        L, rig = self.layout, self.cfg.rig
+        y = float((self.C_y @ s[L.z]).item())
+        return {"V_dac": 0.0, "V_amp": float(s[L.v_amp]), "i": float(s[L.i]),
+                "H": float(self.coil.field(s[L.i])), "M": float(s[L.M]), "y": y,
+                "y_meas": y, "i_meas": float(s[L.i])}
+
+    def simulate(self, u_dac, s0=None, noise=None, chunk: int = 20000) -> SimulationResult:
+        """Run the rig for DAC commands u_dac (V, one per sample) from state s0."""
+        u = np.asarray(u_dac, float).ravel()
+        s = self.initial_state() if s0 is None else np.asarray(s0, float)
+        noise = self.noise(u.size) if noise is None else np.asarray(noise, float)
+        first = self.outputs_at(s)
+        cols = [np.array([[first[k]] for k in OUTPUTS])]
+        for a in range(0, u.size, chunk):
+            b = min(a + chunk, u.size)
+            S, Y = self._runner(b - a)(s, u[a:b].reshape(1, -1), noise[:, a:b])
+            s = np.array(S[:, -1]).ravel()
+            cols.append(np.array(Y))
+        Y = np.hstack(cols)
+        sig = {k: Y[j] for j, k in enumerate(OUTPUTS)}
+        sig["V_dac"] = np.append(sig["V_dac"][1:], np.nan)   # held over the following interval
+        return SimulationResult(self.dt * np.arange(u.size + 1), sig, s)

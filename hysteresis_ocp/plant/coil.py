@@ -1,0 +1,91 @@
+"""Drive coil (17)-(25) with the HEM in the flux linkage.
+
+H = (N/l) i + H_bias (18) and flux linkage lambda = N A mu0 (H + M) (19)-(23), with M
+from the HEM. Then (17) is d(lambda)/dt + R i = V: the nonlinear inductance (24) is not a
+separate formula but the HEM's own dM/dt, switching included, so the coil, the optimizer
+and the fit cannot disagree about it.
+
+Over one sample the flux balance is integrated with the trapezoidal rule for the
+resistive drop and the amplifier's exact mean voltage:
+
+    lambda(H', x'(H')) - lambda_k = dt v_mean - dt R (i_k + i(H')) / 2,
+
+an implicit equation for the end-of-step field H' (x' is the HEM step at H'). Its
+residual is increasing in H', so a safeguarded Newton iteration with a bracket always
+converges; no explicit scheme is involved.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from ..config.schema import ActuatorConfig
+from ..hem import HEM
+
+MU0 = 4e-7 * math.pi  # H/m, the value the paper uses
+
+
+class CoilModel:
+    """Field, current and flux of the drive coil around a rod described by ``hem``."""
+
+    def __init__(self, cfg: ActuatorConfig, hem: HEM):
+        self.hem = hem
+        self.n = cfg.coil.turns_per_m
+        self.H_bias = cfg.coil.bias_field_A_per_m
+        self.R = cfg.coil.resistance_ohm
+        self.turns = self.n * cfg.geometry.length_m
+        self.flux_gain = self.turns * cfg.geometry.area_m2 * MU0   # Wb-turns per A/m
+
+    def field(self, i):
+        return self.n * i + self.H_bias
+
+    def current(self, H):
+        return (H - self.H_bias) / self.n
+
+    def flux(self, H, M):
+        return self.flux_gain * (H + M)
+
+    @property
+    def reversible_inductance(self) -> float:
+        """N^2 A mu0 (1 + chi)/l with chi = 1/eta: the coil inductance without switching, H."""
+        return self.flux_gain * self.n * (1 + 1 / self.hem.kernel.eta)
+
+    def residual(self, lam_k, i_k, x_k, H_new, v_mean, dt):
+        """Flux-balance residual in field units (A/m), and the HEM state it implies."""
+        x_new = self.hem.step(x_k, H_new, dt)
+        M_new = self.hem.magnetization(x_new, H_new)
+        i_new = self.current(H_new)
+        r = (self.flux(H_new, M_new) - lam_k - dt * v_mean
+             + 0.5 * dt * self.R * (i_k + i_new)) / self.flux_gain
+        return r, x_new, M_new
+
+    def residual_function(self) -> ca.Function:
+        lam, i, H, v, dt = (ca.SX.sym(s) for s in ("lam", "i", "H", "v", "dt"))
+        x = ca.SX.sym("x", self.hem.n)
+        r, _, _ = self.residual(lam, i, x, H, v, dt)
+        return ca.Function("coil_residual", [lam, i, x, H, v, dt], [r, ca.jacobian(r, H)])
+
+    def solve_field(self, lam_k, i_k, x_k, v_mean, dt, iterations: int):
+        """End-of-step field by ``iterations`` safeguarded Newton steps (CasADi expression).
+
+        Starts at the present field. The residual's slope is at least
+        1 + dt R / (2 N A mu0 n) (vacuum flux and resistance; the HEM only adds to it), which
+        turns the first residual into a bracket; Newton steps leaving the bracket are
+        replaced by bisection.
+        """
+        f = self.residual_function()
+        slope_min = 1 + 0.5 * dt * self.R / (self.flux_gain * self.n)
+        H = self.field(i_k)
+        r, d = f(lam_k, i_k, x_k, H, v_mean, dt)
+        lo = ca.if_else(r > 0, H - r / slope_min, H)
+        hi = ca.if_else(r > 0, H, H - r / slope_min)
+        H = H - r / d
+        for _ in range(iterations - 1):
+            r, d = f(lam_k, i_k, x_k, H, v_mean, dt)
+            lo = ca.if_else(r < 0, H, lo)
+            hi = ca.if_else(r > 0, H, hi)
+            H_newton = H - r / d
+            inside = ca.logic_and(H_newton > lo, H_newton < hi)
+            H = ca.if_else(inside, H_newton, 0.5 * (lo + hi))
+        return H

@@ -1,0 +1,60 @@
+"""The experiment protocol of the paper (Section 5).
+
+A magnetization sine (1 Hz, 1 V, half a cycle) sets the rod's state; the drive follows
+immediately, and the remnant displacement at that moment is subtracted so that the
+drive starts at zero displacement (both the true and the measured one).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config.schema import Protocol
+from .actuator import Actuator, SimulationResult
+
+
+def magnetization_voltage(protocol: Protocol, dt: float) -> np.ndarray:
+    """DAC samples of the magnetization sine (empty if the protocol has none)."""
+    m = protocol.magnetization
+    if m is None:
+        return np.zeros(0)
+    n = int(round(m.cycles / m.frequency_Hz / dt))
+    return m.amplitude_V * np.sin(2 * np.pi * m.frequency_Hz * dt * np.arange(n))
+
+
+@dataclass
+class PreparedRig:
+    """Plant state at the start of the drive and the offsets the protocol subtracts."""
+
+    state: np.ndarray
+    y_remnant: float          # true displacement at drive start, m
+    y_meas_remnant: float     # what the rig measured then, m
+    magnetization: SimulationResult | None
+
+
+def prepare(act: Actuator) -> PreparedRig:
+    """Run the magnetization part of the protocol from the initial state."""
+    u = magnetization_voltage(act.cfg.protocol, act.dt)
+    if u.size == 0:
+        s = act.initial_state()
+        out = act.outputs_at(s)
+        return _offsets(act, s, out["y"], out["y_meas"], None)
+    res = act.simulate(u)
+    return _offsets(act, res.state, res["y"][-1], res["y_meas"][-1], res)
+
+
+def _offsets(act, s, y, y_meas, res) -> PreparedRig:
+    if not act.cfg.protocol.subtract_remnant:
+        y = y_meas = 0.0
+    return PreparedRig(s, float(y), float(y_meas), res)
+
+
+def run_drive(act: Actuator, u_dac, prepared: PreparedRig | None = None) -> SimulationResult:
+    """Protocol, then the drive u_dac; time starts at the drive and displacements are
+    relative to the remnant."""
+    prepared = prepare(act) if prepared is None else prepared
+    res = act.simulate(u_dac, s0=prepared.state)
+    res.signals["y"] = res["y"] - prepared.y_remnant
+    res.signals["y_meas"] = res["y_meas"] - prepared.y_meas_remnant
+    return res

@@ -1,0 +1,119 @@
+"""Structural dynamics: force on the rod tip -> tip displacement, as linear state space.
+
+* Lumped model (14)-(16): m y'' + c y' + k y = F.
+* Distributed rod (10)-(13) by linear finite elements: fixed at x = 0, tip load
+  (k_L, c_L, m_L) at x = l, Kelvin-Voigt damping c_D. The magnetostrictive stress is uniform
+  along the rod, so in the weak form it acts as a point force at the tip (no Dirac
+  derivative to approximate).
+
+The magnetostrictive force (11)/(12) itself is :func:`magnetostrictive_force`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ..config.schema import ActuatorConfig, Lumped, Rod
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """Continuous LTI system x' = A x + B u, y = C x (numpy arrays, SI units)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    def frequency_response(self, f_Hz) -> np.ndarray:
+        """C (j w I - A)^-1 B at the frequencies f_Hz (single input, single output)."""
+        eye = np.eye(self.n)
+        return np.array([(self.C @ np.linalg.solve(2j * np.pi * f * eye - self.A, self.B)).item()
+                         for f in np.atleast_1d(f_Hz)])
+
+    def series(self, other: "StateSpace") -> "StateSpace":
+        """self followed by other (other's input is self's output); output is other's."""
+        n1, n2 = self.n, other.n
+        A = np.block([[self.A, np.zeros((n1, n2))], [other.B @ self.C, other.A]])
+        B = np.vstack([self.B, np.zeros((n2, self.B.shape[1]))])
+        return StateSpace(A, B, np.hstack([np.zeros((other.C.shape[0], n1)), other.C]))
+
+
+def magnetostrictive_force(M, cfg: ActuatorConfig):
+    """F_m = A [a1 (M - M^r) + a2 (M - M^r)^2], N (eqs. 11, 14)."""
+    d = M - cfg.force.M_ref_A_per_m
+    return cfg.geometry.area_m2 * (cfg.force.a1_N_per_A_m * d + cfg.force.a2_N_m2_per_A2 * d * d)
+
+
+def lumped_state_space(p: Lumped) -> StateSpace:
+    """State [y, y'] of (15)-(16)."""
+    A = np.array([[0.0, 1.0], [-p.stiffness_N_per_m / p.mass_kg, -p.damping_N_s_per_m / p.mass_kg]])
+    return StateSpace(A, np.array([[0.0], [1.0 / p.mass_kg]]), np.array([[1.0, 0.0]]))
+
+
+def rod_matrices(p: Rod, length: float, area: float):
+    """Mass, damping and stiffness matrices of the FE rod (free nodes 1..n, tip last)."""
+    n, h = p.n_elements, length / p.n_elements
+    Me = p.density_kg_per_m3 * area * h / 6 * np.array([[2.0, 1.0], [1.0, 2.0]])
+    Ke = area / h * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    M, K, C = (np.zeros((n + 1, n + 1)) for _ in range(3))
+    for e in range(n):
+        sl = np.ix_([e, e + 1], [e, e + 1])
+        M[sl] += Me
+        K[sl] += p.youngs_modulus_Pa * Ke
+        C[sl] += p.damping_Pa_s * Ke
+    M, K, C = M[1:, 1:], K[1:, 1:], C[1:, 1:]          # node 0 is clamped
+    M[-1, -1] += p.tip_mass_kg
+    K[-1, -1] += p.tip_stiffness_N_per_m
+    C[-1, -1] += p.tip_damping_N_s_per_m
+    return M, C, K
+
+
+def rod_state_space(p: Rod, length: float, area: float) -> StateSpace:
+    """State [w_1..w_n, w_1'..w_n'], input tip force, output tip displacement w(l)."""
+    M, C, K = rod_matrices(p, length, area)
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+    tip = np.zeros((n, 1))
+    tip[-1] = 1.0
+    B = np.vstack([np.zeros((n, 1)), Minv @ tip])
+    return StateSpace(A, B, np.hstack([tip.T, np.zeros((1, n))]))
+
+
+def structure_state_space(cfg: ActuatorConfig) -> StateSpace:
+    s = cfg.structure
+    if s.model == "lumped":
+        return lumped_state_space(s.lumped)
+    return rod_state_space(s.rod, cfg.geometry.length_m, cfg.geometry.area_m2)
+
+
+def static_compliance(ss: StateSpace) -> float:
+    """Tip displacement per unit static force, m/N."""
+    return float(-(ss.C @ np.linalg.solve(ss.A, ss.B)).item())
+
+
+def first_mode_Hz(ss: StateSpace) -> float:
+    """Lowest undamped-natural frequency among the oscillatory poles, Hz (nan if none)."""
+    poles = np.linalg.eigvals(ss.A)
+    osc = poles[np.abs(poles.imag) > 1e-9 * np.abs(poles).max()]
+    return float(np.min(np.abs(osc)) / (2 * np.pi)) if osc.size else float("nan")
+
+
+def foh_discretize(ss: StateSpace, dt: float):
+    """Exact discretization for an input linear between samples (first-order hold).
+
+    x[k+1] = Phi x[k] + G0 u[k] + G1 u[k+1]; exact whatever the stiffness of A."""
+    n, m = ss.n, ss.B.shape[1]
+    big = np.zeros((n + 2 * m, n + 2 * m))
+    big[:n, :n] = ss.A * dt
+    big[:n, n:n + m] = ss.B * dt
+    big[n:n + m, n + m:] = np.eye(m)
+    E = scipy.linalg.expm(big)
+    Phi, Gam, Lam = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
+    return Phi, Gam - Lam, Lam

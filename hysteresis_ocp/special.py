@@ -1,0 +1,98 @@
+"""Special functions written as CasADi expressions.
+
+CasADi offers ``erf`` but no ``erfc`` or ``erfcx``; the HEM switching likelihoods need
+``1/erfcx(z)`` over a range where ``erfc`` underflows (z of order 1e5) and where
+``exp(z**2)`` overflows. :func:`log_erfcx` is written so that it does neither: for
+z >= 0 it uses W. J. Cody's rational Chebyshev approximations (Math. Comp. 23, 1969;
+the netlib CALERF coefficients, relative error about 1e-15 against scipy), for z < 0 the
+reflection ``erfcx(z) = 2 exp(z^2) - erfcx(-z)`` in logarithmic form.
+
+Every branch is evaluated on an argument clamped into its own interval, so no branch
+produces inf or nan anywhere and derivatives stay finite (CasADi's ``if_else`` evaluates
+both sides).
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+_A = (3.16112374387056560e00, 1.13864154151050156e02, 3.77485237685302021e02,
+      3.20937758913846947e03, 1.85777706184603153e-1)
+_B = (2.36012909523441209e01, 2.44024637934444173e02, 1.28261652607737228e03,
+      2.84423683343917062e03)
+_C = (5.64188496988670089e-1, 8.88314979438837594e00, 6.61191906371416295e01,
+      2.98635138197400131e02, 8.81952221241769090e02, 1.71204761263407058e03,
+      2.05107837782607147e03, 1.23033935479799725e03, 2.15311535474403846e-8)
+_D = (1.57449261107098347e01, 1.17693950891312499e02, 5.37181101862009858e02,
+      1.62138957456669019e03, 3.29079923573345963e03, 4.36261909014324716e03,
+      3.43936767414372164e03, 1.23033935480374942e03)
+_P = (3.05326634961232344e-1, 3.60344899949804439e-1, 1.25781726111229246e-1,
+      1.60837851487422766e-2, 6.58749161529837803e-4, 1.63153871373020978e-2)
+_Q = (2.56852019228982242e00, 1.87295284992346725e00, 5.27905102951428412e-1,
+      6.05183413124413191e-2, 2.33520497626869185e-3)
+
+_SMALL = 0.46875
+_MID = 4.0
+_INV_SQRT_PI = 1.0 / math.sqrt(math.pi)
+
+
+def _erfcx_small(y):
+    """erfcx on [0, 0.46875]: Cody's erf rational, then exp(y^2) (1 - erf)."""
+    z = y * y
+    num, den = _A[4] * z, z
+    for a, b in zip(_A[:3], _B[:3]):
+        num, den = (num + a) * z, (den + b) * z
+    return ca.exp(z) * (1 - y * (num + _A[3]) / (den + _B[3]))
+
+
+def _erfcx_mid(y):
+    """erfcx on [0.46875, 4]: Cody's rational for exp(y^2) erfc(y) directly."""
+    num, den = _C[8] * y, y
+    for c, d in zip(_C[:7], _D[:7]):
+        num, den = (num + c) * y, (den + d) * y
+    return (num + _C[7]) / (den + _D[7])
+
+
+def _erfcx_tail(y):
+    """erfcx on [4, inf): asymptotic rational in 1/y^2."""
+    z = 1 / (y * y)
+    num, den = _P[5] * z, z
+    for p, q in zip(_P[:4], _Q[:4]):
+        num, den = (num + p) * z, (den + q) * z
+    return (_INV_SQRT_PI - z * (num + _P[4]) / (den + _Q[4])) / y
+
+
+def _clamp(y, lo=None, hi=None):
+    """y limited to [lo, hi]; unlike fmin/fmax its derivative is 1 at the ends, not 1/2."""
+    if lo is not None:
+        y = ca.if_else(y < lo, lo, y)
+    if hi is not None:
+        y = ca.if_else(y > hi, hi, y)
+    return y
+
+
+def erfcx_nonneg(y):
+    """Scaled complementary error function exp(y^2) erfc(y) for y >= 0 (clamped below)."""
+    y = _clamp(y, lo=0.0)
+    small = _erfcx_small(_clamp(y, hi=_SMALL))
+    mid = _erfcx_mid(_clamp(y, _SMALL, _MID))
+    tail = _erfcx_tail(_clamp(y, lo=_MID))
+    return ca.if_else(y <= _SMALL, small, ca.if_else(y <= _MID, mid, tail))
+
+
+def log_erfcx(z):
+    """log(erfcx(z)) for any real z, without overflow or cancellation.
+
+    For z < 0: log erfcx(z) = z^2 + log(2 - exp(-z^2) erfcx(-z)); the second term lies
+    in [log 1, log 2].
+    """
+    e = erfcx_nonneg(ca.if_else(z >= 0, z, -z))
+    zn = _clamp(z, hi=0.0)
+    neg = zn * zn + ca.log(2 - ca.exp(-zn * zn) * e)
+    return ca.if_else(z >= 0, ca.log(e), neg)
+
+
+def sigmoid(r):
+    """Logistic function 1/(1+exp(-r)) in a form whose derivative never becomes inf/inf."""
+    return 0.5 * (1 + ca.tanh(0.5 * r))

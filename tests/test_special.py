@@ -1,0 +1,159 @@
+"""Tests of hysteresis_ocp.special: log_erfcx and sigmoid as CasADi expressions.
+
+References: scipy.special.erfcx where it is finite (z > -26.6), the exact identity
+log erfcx(z) = z^2 + log(2 - exp(-z^2) erfcx(-z)) = z^2 + log 2 (to double precision)
+for z <= -26, the analytic derivative d/dz log erfcx(z) = 2 z - 2 / (sqrt(pi) erfcx(z))
+and, for z >= 30 where that formula cancels, its asymptotic series.
+"""
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.special as sc
+
+from hysteresis_ocp.special import log_erfcx, sigmoid
+
+BRANCH_POINTS = (0.0, 0.46875, -0.46875, 4.0, -4.0)  # Cody's intervals, mirrored for z < 0
+
+
+# --- helpers --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def lerfcx():
+    """Vectorized numeric evaluation z -> (log erfcx(z), d/dz log erfcx(z))."""
+    z = ca.SX.sym("z")
+    expr = log_erfcx(z)
+    f = ca.Function("log_erfcx", [z], [expr, ca.jacobian(expr, z)])
+
+    def evaluate(zs):
+        zs = np.atleast_1d(np.asarray(zs, float))
+        value, slope = f.map(zs.size)(zs.reshape(1, -1))
+        return np.array(value).ravel(), np.array(slope).ravel()
+
+    return evaluate
+
+
+@pytest.fixture(scope="module")
+def sig():
+    r = ca.SX.sym("r")
+    expr = sigmoid(r)
+    f = ca.Function("sigmoid", [r], [expr, ca.jacobian(expr, r)])
+
+    def evaluate(rs):
+        rs = np.atleast_1d(np.asarray(rs, float))
+        value, slope = f.map(rs.size)(rs.reshape(1, -1))
+        return np.array(value).ravel(), np.array(slope).ravel()
+
+    return evaluate
+
+
+def reference_log_erfcx(z):
+    """log erfcx(z) in double precision for z in [-30, 1e6]."""
+    z = np.asarray(z, float)
+    out = np.empty_like(z)
+    deep = z <= -26.0      # scipy's erfcx overflows below about -26.6
+    out[~deep] = np.log(sc.erfcx(z[~deep]))
+    out[deep] = z[deep] ** 2 + np.log(2.0)   # exp(-z^2) erfcx(-z) < 1e-290 here
+    return out
+
+
+def dense_grid(lo, hi):
+    """Linear grid plus log-spaced points on both sides of 0 and the branch points."""
+    parts = [np.linspace(lo, min(hi, 30.0), 40001), np.array(BRANCH_POINTS)]
+    if hi > 1:
+        parts.append(np.logspace(-12, np.log10(hi), 4000))
+    if lo < -1:
+        parts.append(-np.logspace(-12, np.log10(-lo), 4000))
+    for b in BRANCH_POINTS:
+        parts.append(b + np.array([-1e-9, -1e-13, 1e-13, 1e-9]) * max(1.0, abs(b)))
+    z = np.concatenate(parts)
+    return np.unique(z[(z >= lo) & (z <= hi)])
+
+
+# --- log_erfcx: values ------------------------------------------------------------------
+def test_log_erfcx_matches_scipy_on_minus30_to_1e6(lerfcx):
+    z = dense_grid(-30.0, 1e6)
+    value, _ = lerfcx(z)
+    ref = reference_log_erfcx(z)
+    # |d log| is the relative error of erfcx; where |log erfcx| > 1, relative error of the log
+    err = np.abs(value - ref) / np.maximum(1.0, np.abs(ref))
+    assert np.all(np.isfinite(value))
+    assert err.max() <= 1e-13, f"worst z = {z[err.argmax()]}, err = {err.max():.2e}"
+
+
+@pytest.mark.parametrize("z", BRANCH_POINTS + (1e6, 1e3, -30.0))
+def test_log_erfcx_exactly_at_branch_points(lerfcx, z):
+    value, _ = lerfcx(z)
+    ref = reference_log_erfcx(np.array([z]))
+    assert abs(value[0] - ref[0]) <= 1e-13 * max(1.0, abs(ref[0]))
+
+
+# --- log_erfcx: finiteness and derivative -------------------------------------------------
+def test_log_erfcx_value_and_derivative_finite_on_minus1e5_to_1e6(lerfcx):
+    z = dense_grid(-1e5, 1e6)
+    z = np.concatenate([z, [-1e5, 1e6, -1e-300, 1e-300, -5e-324, 5e-324]])
+    value, slope = lerfcx(z)
+    assert np.all(np.isfinite(value)), z[~np.isfinite(value)]
+    assert np.all(np.isfinite(slope)), z[~np.isfinite(slope)]
+    # and they are the right size at the ends: z^2 + log 2 and 2 z; -log(sqrt(pi) z) and -1/z
+    v, d = lerfcx([-1e5, 1e6])
+    assert v[0] == pytest.approx(1e10 + np.log(2.0), rel=1e-15)
+    assert d[0] == pytest.approx(-2e5, rel=1e-15)
+    assert v[1] == pytest.approx(-np.log(np.sqrt(np.pi) * 1e6), rel=1e-13)
+    assert d[1] == pytest.approx(-1e-6, rel=1e-9)
+
+
+def test_log_erfcx_derivative_matches_analytic_formula(lerfcx):
+    z = dense_grid(-30.0, 30.0)
+    _, slope = lerfcx(z)
+    ref = np.empty_like(z)
+    deep = z <= -26.0
+    ref[~deep] = 2 * z[~deep] - 2 / (np.sqrt(np.pi) * sc.erfcx(z[~deep]))
+    ref[deep] = 2 * z[deep]
+    err = np.abs(slope - ref) / np.abs(ref)
+    assert err.max() <= 1e-11, f"worst z = {z[err.argmax()]}, err = {err.max():.2e}"
+
+
+def test_log_erfcx_derivative_matches_asymptotic_series_for_large_z(lerfcx):
+    z = np.logspace(np.log10(30.0), 6, 500)
+    _, slope = lerfcx(z)
+    ref = -1 / z + 1 / z**3 - 2.5 / z**5 + 9.25 / z**7   # truncation < 1e-9 relative at z = 30
+    assert np.max(np.abs(slope / ref - 1)) <= 1e-9
+
+
+@pytest.mark.parametrize("b", BRANCH_POINTS)
+def test_log_erfcx_derivative_exactly_at_branch_points(lerfcx, b):
+    _, slope = lerfcx(b)
+    ref = 2 * b - 2 / (np.sqrt(np.pi) * sc.erfcx(b))
+    assert slope[0] == pytest.approx(ref, rel=1e-12)  # off the points: < 1e-13 here
+
+
+# --- log_erfcx: continuity across the branch points ---------------------------------------
+@pytest.mark.parametrize("b", BRANCH_POINTS)
+def test_log_erfcx_continuous_across_branch_points(lerfcx, b):
+    below, above = np.nextafter(b, -np.inf), np.nextafter(b, np.inf)
+    value, slope = lerfcx([below, b, above])
+    # neighbouring doubles: any branch mismatch larger than a few ulps shows up
+    tol = 2e-15 * max(1.0, abs(value[1]))
+    assert abs(value[2] - value[0]) <= tol
+    assert abs(value[1] - value[0]) <= tol
+    assert abs(slope[2] - slope[0]) <= 1e-14 * abs(slope[0])
+    # and over a finite gap the jump is the slope times the gap
+    h = 1e-7 * max(1.0, abs(b))
+    v, d = lerfcx([b - h, b + h])
+    assert (v[1] - v[0]) == pytest.approx(0.5 * (d[0] + d[1]) * 2 * h, rel=1e-6, abs=1e-14)
+
+
+# --- sigmoid ------------------------------------------------------------------------------
+def test_sigmoid_matches_logistic_function(sig):
+    r = np.linspace(-700, 700, 14001)
+    value, slope = sig(r)
+    ref = sc.expit(r)
+    assert np.max(np.abs(value - ref)) <= 4.5e-16  # absolute: 0.5 (1 + tanh) cancels for r << 0
+    assert np.max(np.abs(slope - ref * (1 - ref))) <= 4.5e-16
+    assert sig(0.0)[1][0] == pytest.approx(0.25, rel=1e-15)
+
+
+@pytest.mark.parametrize("r, limit", [(1e6, 1.0), (-1e6, 0.0), (1e300, 1.0), (-1e300, 0.0)])
+def test_sigmoid_saturates_with_finite_derivative(sig, r, limit):
+    value, slope = sig(r)
+    assert value[0] == limit
+    assert np.isfinite(slope[0]) and abs(slope[0]) <= 1e-300
