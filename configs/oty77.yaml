@@ -8,11 +8,12 @@ material:
   M_R_A_per_m: 190e3            # Table 1
   gamma_m_s2_per_kg: 1.23e8     # Table 1
   tau_s: 1.15e-4                # Table 1
+  smoothing_width_A_per_m: 1000 # design smoothing (docs/model.md)
   kernel: rate_dependent
   thermal_average: true
   coercive: {type: lognormal, median_A_per_m: 4.0e3, sigma: 0.6}
   interaction: {type: normal, mean_A_per_m: 0.0, std_A_per_m: 30.0e3}
-  grid: {n_coercive: 8, n_interaction: 8}
+  grid: {n_coercive: 8, n_interaction: 32}
 
 geometry:
   length_m: 0.1                 # Section 2: rod 100 mm

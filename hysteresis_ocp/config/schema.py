@@ -65,6 +65,10 @@ class Material(Section):
     M_R_A_per_m: Pos = Field(description="local remanent magnetization, A/m")
     gamma_m_s2_per_kg: Pos = Field(description="V/(kT) in SI units, m s^2/kg")
     tau_s: Pos = Field(description="relaxation time, s")
+    smoothing_width_A_per_m: Optional[Pos] = Field(
+        None, description="design smoothing: kernel switching width sqrt(2 eta/gamma) in "
+        "A/m (Table 1 gives 0.063 A/m); tau is scaled with gamma so the switching "
+        "likelihood at the coercive field keeps its Table 1 value. null: the Table 1 kernel")
     kernel: Literal["rate_dependent", "rate_independent", "reversible"] = Field(
         "rate_dependent", description="rate_independent: relays (gamma -> inf); "
         "reversible: hysteresis off, M = chi_m H + const")

@@ -98,24 +98,43 @@ def fraction_step(x, He, Hc, dt, p: KernelParameters):
     equilibrium is a logistic function of the log-rate difference, so it stays defined
     when both rates underflow (deep inside the hysteresis band the fraction is frozen).
     """
-    if p.mode == "reversible":
-        return x
-    if p.mode == "rate_independent":
-        return relaxed_fraction(x, He, Hc)
-    lg1, lg2 = log_inverse_erfcx_args(He, Hc, p)
-    x_eq = sigmoid(lg2 - lg1)
-    decay = ca.exp(-p.rate_prefactor * dt * (ca.exp(lg1) + ca.exp(lg2)))
-    return x_eq + (x - x_eq) * decay
+    return kernel_update(x, He, Hc, dt, p)[0]
 
 
 def local_magnetization(x, He, Hc, p: KernelParameters):
     """Kernel magnetization x <M+> + (1 - x) <M->, in field units."""
+    return _magnetization(x, He, p, _log_args(He, Hc, p))
+
+
+def kernel_update(x, He, Hc, dt, p: KernelParameters):
+    """(x', M') for one step: the fraction after the step and the kernel magnetization
+    with that fraction at He. Shares the log-likelihoods between the two."""
+    lg = _log_args(He, Hc, p)
+    if p.mode == "reversible":
+        x_new = x
+    elif p.mode == "rate_independent":
+        x_new = relaxed_fraction(x, He, Hc)
+    else:
+        lg1, lg2 = lg
+        x_eq = sigmoid(lg2 - lg1)
+        decay = ca.exp(-p.rate_prefactor * dt * (ca.exp(lg1) + ca.exp(lg2)))
+        x_new = x_eq + (x - x_eq) * decay
+    return x_new, _magnetization(x_new, He, p, lg)
+
+
+def _log_args(He, Hc, p: KernelParameters):
+    """The log-likelihoods where the mode and options need them, else None."""
+    if p.mode == "rate_dependent":
+        return log_inverse_erfcx_args(He, Hc, p)
+    return None
+
+
+def _magnetization(x, He, p: KernelParameters, lg):
     rev = He / p.eta
-    if p.mode != "rate_dependent" or not p.thermal_average:
+    if lg is None or not p.thermal_average:
         return rev + p.M_R * (2 * x - 1)
-    lg1, lg2 = log_inverse_erfcx_args(He, Hc, p)
     s = p.thermal_scale
-    return rev + x * (p.M_R + s * ca.exp(lg1)) - (1 - x) * (p.M_R + s * ca.exp(lg2))
+    return rev + x * (p.M_R + s * ca.exp(lg[0])) - (1 - x) * (p.M_R + s * ca.exp(lg[1]))
 
 
 def relaxed_fraction(x, He, Hc):

@@ -18,7 +18,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .kernel import KernelParameters, fraction_step, local_magnetization, relaxed_fraction
+from .kernel import (KernelParameters, fraction_step, kernel_update, local_magnetization,
+                     relaxed_fraction)
 
 
 @dataclass
@@ -59,11 +60,37 @@ class HEM:
         M_local = local_magnetization(x, H + self.HI, self.Hc, self.kernel)
         return ca.dot(ca.DM(self.weights), M_local)
 
+    @cached_property
+    def kernel_function(self) -> ca.Function:
+        """One kernel over one step: (x, H, HI, Hc, dt) -> (x', M', dM'/dH).
+
+        M' is the kernel magnetization after the step and dM'/dH its total derivative
+        (through x' too). Mapped over the grid by :meth:`update`."""
+        x, H, HI, Hc, dt = (ca.SX.sym(s) for s in ("x", "H", "HI", "Hc", "dt"))
+        x_new, M_new = kernel_update(x, H + HI, Hc, dt, self.kernel)
+        return ca.Function("hem_kernel", [x, H, HI, Hc, dt],
+                           [x_new, M_new, ca.jacobian(M_new, H)])
+
+    def update(self, x, H, dt):
+        """(x', M', dM'/dH) for the whole grid, for numeric grids (CasADi MX or SX).
+
+        The kernel function is mapped over the grid, so generated code loops over kernels
+        instead of repeating them."""
+        n = self.n
+        f = self.kernel_function.map(n)
+        xs, Ms, dMs = f(ca.reshape(x, 1, n), ca.repmat(H, 1, n), ca.DM(self.HI).T,
+                        ca.DM(self.Hc).T, ca.repmat(dt, 1, n))
+        w = ca.DM(self.weights)
+        return ca.reshape(xs, n, 1), ca.mtimes(Ms, w), ca.mtimes(dMs, w)
+
     # --- numeric helpers ---------------------------------------------------------------
-    def relaxed_state(self, H: float, x=None) -> np.ndarray:
-        """Fractions after settling at field H from x (default: virgin, x = 1/2)."""
+    def relaxed_state(self, H: float, x=None, hold_s: float = 1.0) -> np.ndarray:
+        """Fractions after holding field H for hold_s seconds, from x (default: virgin,
+        x = 1/2). The relay rule first (the sharp limit), then the kernel's own exact
+        update over the hold, so the state is consistent with the kernel in use."""
         x = 0.5 * np.ones(self.n) if x is None else np.asarray(x, float)
-        return np.array(ca.evalf(relaxed_fraction(ca.DM(x), H + self.HI, self.Hc))).ravel()
+        x = relaxed_fraction(ca.DM(x), H + self.HI, self.Hc)
+        return np.array(self.step_function(x, H, hold_s)[0]).ravel()
 
     @cached_property
     def step_function(self) -> ca.Function:

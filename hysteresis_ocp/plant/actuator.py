@@ -17,6 +17,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from ..codegen import compile_function
 from ..config.schema import ActuatorConfig
 from . import chain
 from .coil import CoilModel
@@ -69,7 +70,8 @@ class SimulationResult:
 class Actuator:
     """Plant built from an :class:`ActuatorConfig` (design model or virtual rig)."""
 
-    def __init__(self, cfg: ActuatorConfig, newton_iterations: int = 6, quantize: bool = True):
+    def __init__(self, cfg: ActuatorConfig, newton_iterations: int = 8, quantize: bool = True,
+                 compiled: bool = True):
         self.cfg = cfg
         self.dt = 1.0 / cfg.rig.sample_rate_Hz
         self.hem = build_hem(cfg.material)
@@ -79,6 +81,7 @@ class Actuator:
         self.mech = self.structure.series(self.sensor)
         self.newton_iterations = newton_iterations
         self.quantize = quantize
+        self.compiled = compiled
         self.layout = Layout(self.hem.n, self.mech.n)
         self.Phi, self.G0, self.G1 = foh_discretize(self.mech, self.dt)
         self.C_y = np.hstack([self.structure.C, np.zeros((1, self.sensor.n))])
@@ -106,9 +109,8 @@ class Actuator:
         x, z = s[L.x], s[L.z]
         u_held = chain.quantize(u, rig.dac) if self.quantize else u
         v_end, v_mean = chain.amplifier_step(v_amp, u_held, rig.amplifier, dt)
-        H_new = self.coil.solve_field(lam, i, x, v_mean, dt, self.newton_iterations)
-        x_new = self.hem.step(x, H_new, dt)
-        M_new = self.hem.magnetization(x_new, H_new)
+        H_new, x_new, M_new = self.coil.solve_field(
+            lam, i, M, v_mean, dt, lambda H: self.hem.update(x, H, dt), self.newton_iterations)
         i_new = self.coil.current(H_new)
         lam_new = lam + dt * v_mean - 0.5 * dt * self.coil.R * (i + i_new)
         F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
@@ -125,11 +127,14 @@ class Actuator:
 
     @cached_property
     def step_function(self) -> ca.Function:
-        """plant_step(s, u, noise) -> (s_next, outputs); outputs named in ``OUTPUTS``."""
-        s, u, noise = ca.SX.sym("s", self.layout.size), ca.SX.sym("u"), ca.SX.sym("noise", 2)
+        """plant_step(s, u, noise) -> (s_next, outputs); outputs named in ``OUTPUTS``.
+
+        Built in MX around the grid-mapped kernel and compiled (see codegen)."""
+        s, u, noise = ca.MX.sym("s", self.layout.size), ca.MX.sym("u"), ca.MX.sym("noise", 2)
         s_new, out = self.step_expr(s, u, noise)
-        return ca.Function("plant_step", [s, u, noise], [s_new, out],
-                           ["s", "u", "noise"], ["s_next", "out"])
+        f = ca.Function("plant_step", [s, u, noise], [s_new, out],
+                        ["s", "u", "noise"], ["s_next", "out"])
+        return compile_function(f) if self.compiled else f
 
     def _runner(self, n: int) -> ca.Function:
         cache = self.__dict__.setdefault("_runners", {})

@@ -51,41 +51,43 @@ class CoilModel:
         """N^2 A mu0 (1 + chi)/l with chi = 1/eta: the coil inductance without switching, H."""
         return self.flux_gain * self.n * (1 + 1 / self.hem.kernel.eta)
 
-    def residual(self, lam_k, i_k, x_k, H_new, v_mean, dt):
-        """Flux-balance residual in field units (A/m), and the HEM state it implies."""
-        x_new = self.hem.step(x_k, H_new, dt)
-        M_new = self.hem.magnetization(x_new, H_new)
+    def flux_residual(self, lam_k, i_k, v_mean, dt, H_new, M_new):
+        """Flux balance over one sample, in field units (A/m): zero on the true solution."""
         i_new = self.current(H_new)
-        r = (self.flux(H_new, M_new) - lam_k - dt * v_mean
-             + 0.5 * dt * self.R * (i_k + i_new)) / self.flux_gain
-        return r, x_new, M_new
+        return (self.flux(H_new, M_new) - lam_k - dt * v_mean
+                + 0.5 * dt * self.R * (i_k + i_new)) / self.flux_gain
 
-    def residual_function(self) -> ca.Function:
-        lam, i, H, v, dt = (ca.SX.sym(s) for s in ("lam", "i", "H", "v", "dt"))
-        x = ca.SX.sym("x", self.hem.n)
-        r, _, _ = self.residual(lam, i, x, H, v, dt)
-        return ca.Function("coil_residual", [lam, i, x, H, v, dt], [r, ca.jacobian(r, H)])
+    def solve_field(self, lam_k, i_k, M_k, v_mean, dt, evaluate, iterations: int):
+        """End-of-step field H', and the HEM state x' and magnetization M' it implies.
 
-    def solve_field(self, lam_k, i_k, x_k, v_mean, dt, iterations: int):
-        """End-of-step field by ``iterations`` safeguarded Newton steps (CasADi expression).
-
-        Starts at the present field. The residual's slope is at least
-        1 + dt R / (2 N A mu0 n) (vacuum flux and resistance; the HEM only adds to it), which
-        turns the first residual into a bracket; Newton steps leaving the bracket are
-        replaced by bisection.
+        ``evaluate(H) -> (x', M', dM'/dH)`` is the HEM step at a trial field. The start is
+        the reversible prediction (no switching, slope 1 + chi); the residual's slope is
+        at least 1 + dt R / (2 N A mu0 n) everywhere (vacuum flux and resistance; the HEM
+        only adds), which turns the first residual into a bracket; Newton steps that leave
+        the bracket are replaced by bisection. ``iterations`` corrections follow the start,
+        each with one evaluation of the HEM.
         """
-        f = self.residual_function()
-        slope_min = 1 + 0.5 * dt * self.R / (self.flux_gain * self.n)
-        H = self.field(i_k)
-        r, d = f(lam_k, i_k, x_k, H, v_mean, dt)
+        c_R = 0.5 * dt * self.R / (self.flux_gain * self.n)   # residual per A/m from R
+        H_k = self.field(i_k)
+        r_k = self.flux_residual(lam_k, i_k, v_mean, dt, H_k, M_k)
+        H = H_k - r_k / (1 + 1 / self.hem.kernel.eta + c_R)
+        slope_min = 1 + c_R
+
+        def residual(H):
+            x, M, dM = evaluate(H)
+            return self.flux_residual(lam_k, i_k, v_mean, dt, H, M), 1 + dM + c_R, x, M
+
+        r, d, x, M = residual(H)
         lo = ca.if_else(r > 0, H - r / slope_min, H)
         hi = ca.if_else(r > 0, H, H - r / slope_min)
-        H = H - r / d
-        for _ in range(iterations - 1):
-            r, d = f(lam_k, i_k, x_k, H, v_mean, dt)
+        for _ in range(iterations):
+            step = r / d
+            H_newton = H - step
+            inside = ca.logic_and(H_newton > lo, H_newton < hi)
+            # below rounding the Newton point coincides with a bracket end: stay put
+            settled = ca.fabs(step) <= 1e-13 * ca.fabs(H) + 1e-12
+            H = ca.if_else(settled, H, ca.if_else(inside, H_newton, 0.5 * (lo + hi)))
+            r, d, x, M = residual(H)
             lo = ca.if_else(r < 0, H, lo)
             hi = ca.if_else(r > 0, H, hi)
-            H_newton = H - r / d
-            inside = ca.logic_and(H_newton > lo, H_newton < hi)
-            H = ca.if_else(inside, H_newton, 0.5 * (lo + hi))
-        return H
+        return H, x, M

@@ -7,9 +7,19 @@ from .coil import MU0
 
 
 def kernel_parameters(m: Material) -> KernelParameters:
-    return KernelParameters(eta=1 / m.chi_m, M_R=m.M_R_A_per_m, gamma=MU0 * m.gamma_m_s2_per_kg,
-                            tau=m.tau_s, thermal_average=m.thermal_average,
-                            mode=m.kernel)
+    """Kernel in the absorbed convention: eta = 1/chi_m, gamma = mu0 gamma_SI.
+
+    With ``smoothing_width_A_per_m`` = w the kernel's switching width sqrt(2 eta/gamma) is
+    widened to w (gamma_eff = 2 eta / w^2) while the likelihood at the threshold,
+    (1/tau) sqrt(2 gamma eta / pi), keeps its Table 1 value (tau_eff = tau
+    sqrt(gamma_eff / gamma)). A kernel then switches over about 3 w around its coercive
+    field within one 10 kHz sample, instead of within 0.1 A/m."""
+    eta, gamma, tau = 1 / m.chi_m, MU0 * m.gamma_m_s2_per_kg, m.tau_s
+    if m.smoothing_width_A_per_m is not None:
+        gamma_eff = 2 * eta / m.smoothing_width_A_per_m**2
+        gamma, tau = gamma_eff, tau * (gamma_eff / gamma) ** 0.5
+    return KernelParameters(eta=eta, M_R=m.M_R_A_per_m, gamma=gamma, tau=tau,
+                            thermal_average=m.thermal_average, mode=m.kernel)
 
 
 def density(d):
