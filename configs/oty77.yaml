@@ -21,12 +21,12 @@ geometry:
 
 coil:
   turns_per_m: 6200             # Section 2: 6.2 kA/m per A
-  resistance_ohm: 3.70          # 17 V / 4.6 A (Section 3.4)
+  resistance_ohm: 3.696         # 17 V / 4.6 A (Section 3.4)
   bias_field_A_per_m: 40e3      # Section 2
   current_rating_A_rms: 3.4     # Section 2
 
 force:
-  a1_N_per_A_m: 75.0
+  a1_N_per_A_m: 65.4            # calibrated: experiments/calibrate_oty77.py
   a2_N_m2_per_A2: 0.0           # Table 2
   M_ref_A_per_m: 190e3          # Table 1 (M^r)
 

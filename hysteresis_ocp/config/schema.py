@@ -177,6 +177,15 @@ class Protocol(Section):
     subtract_remnant: bool = True
 
 
+class Numerics(Section):
+    """How the plant is integrated (not physics: results must converge in these)."""
+
+    substeps: int = Field(2, ge=1, le=64, description="plant steps per rig sample "
+                          "(the DAC holds its value over all of them)")
+    coil_newton_iterations: int = Field(8, ge=1, le=100, description="safeguarded Newton "
+                                        "iterations of the implicit coil/HEM solve per step")
+
+
 class ActuatorConfig(Section):
     """A complete actuator and test rig: the design model or the plant."""
 
@@ -189,6 +198,7 @@ class ActuatorConfig(Section):
     structure: Structure
     rig: Rig
     protocol: Protocol
+    numerics: Numerics = Numerics()
     initial_state: Literal["virgin", "positive", "negative"] = Field(
         "virgin", description="moment fractions before the protocol: virgin (1/2) or "
         "saturated, each then settled in the bias field")

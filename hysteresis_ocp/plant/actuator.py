@@ -4,6 +4,9 @@ Signal path per sample (10 kHz):
 DAC (quantize, hold) -> amplifier (first order) -> coil + HEM (implicit flux balance)
 -> force (11) -> structure + probe + signal amplifier (exact first-order-hold
 discretization) -> ADC (noise, quantize). The current monitor feeds the same ADC.
+Everything after the DAC advances in ``numerics.substeps`` equal substeps per sample:
+the force's straight-line hold is second-order accurate, and within a sample the
+current bends as the amplifier follows the DAC step.
 
 State vector, in order: i (A), lambda (Wb-turns), M (A/m), v_amp (V), x (HEM fractions),
 z (structure and sensor states). M is the magnetization at the start of the step, the
@@ -70,20 +73,21 @@ class SimulationResult:
 class Actuator:
     """Plant built from an :class:`ActuatorConfig` (design model or virtual rig)."""
 
-    def __init__(self, cfg: ActuatorConfig, newton_iterations: int = 8, quantize: bool = True,
-                 compiled: bool = True):
+    def __init__(self, cfg: ActuatorConfig, quantize: bool = True, compiled: bool = True):
         self.cfg = cfg
         self.dt = 1.0 / cfg.rig.sample_rate_Hz
+        self.substeps = cfg.numerics.substeps
+        self.h = self.dt / self.substeps          # plant integration step, s
         self.hem = build_hem(cfg.material)
         self.coil = CoilModel(cfg, self.hem)
         self.structure = structure_state_space(cfg)
         self.sensor = chain.sensor_state_space(cfg.rig)
         self.mech = self.structure.series(self.sensor)
-        self.newton_iterations = newton_iterations
+        self.newton_iterations = cfg.numerics.coil_newton_iterations
         self.quantize = quantize
         self.compiled = compiled
         self.layout = Layout(self.hem.n, self.mech.n)
-        self.Phi, self.G0, self.G1 = foh_discretize(self.mech, self.dt)
+        self.Phi, self.G0, self.G1 = foh_discretize(self.mech, self.h)
         self.C_y = np.hstack([self.structure.C, np.zeros((1, self.sensor.n))])
         self.C_v = self.mech.C
 
@@ -104,26 +108,36 @@ class Actuator:
     # --- one sample -----------------------------------------------------------------------
     def step_expr(self, s, u, noise):
         """State after one sample and the sample's outputs (CasADi expressions)."""
-        L, rig, dt = self.layout, self.cfg.rig, self.dt
-        i, lam, M, v_amp = s[L.i], s[L.lam], s[L.M], s[L.v_amp]
-        x, z = s[L.x], s[L.z]
+        rig = self.cfg.rig
         u_held = chain.quantize(u, rig.dac) if self.quantize else u
-        v_end, v_mean = chain.amplifier_step(v_amp, u_held, rig.amplifier, dt)
-        H_new, x_new, M_new = self.coil.solve_field(
-            lam, i, M, v_mean, dt, lambda H: self.hem.update(x, H, dt), self.newton_iterations)
-        i_new = self.coil.current(H_new)
-        lam_new = lam + dt * v_mean - 0.5 * dt * self.coil.R * (i + i_new)
-        F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
-        z_new = ca.mtimes(ca.DM(self.Phi), z) + ca.DM(self.G0) * F + ca.DM(self.G1) * F_new
-        s_new = ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new)
-        v_y = ca.mtimes(ca.DM(self.C_v), z_new) + noise[0]
-        v_i = chain.adc_from_current(i_new, rig) + noise[1]
+        v_sum = 0
+        for _ in range(self.substeps):
+            s, v_mean = self._substep(s, u_held)
+            v_sum = v_sum + v_mean
+        L = self.layout
+        i, M, z = s[L.i], s[L.M], s[L.z]
+        v_y = ca.mtimes(ca.DM(self.C_v), z) + noise[0]
+        v_i = chain.adc_from_current(i, rig) + noise[1]
         if self.quantize:
             v_y, v_i = chain.quantize(v_y, rig.adc), chain.quantize(v_i, rig.adc)
-        out = ca.vertcat(u_held, v_mean, i_new, H_new, M_new,
-                         ca.mtimes(ca.DM(self.C_y), z_new),
+        out = ca.vertcat(u_held, v_sum / self.substeps, i, self.coil.field(i), M,
+                         ca.mtimes(ca.DM(self.C_y), z),
                          chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig))
-        return s_new, out
+        return s, out
+
+    def _substep(self, s, u_held):
+        """One integration step of length h with the DAC output u_held."""
+        L, h = self.layout, self.h
+        i, lam, M, v_amp = s[L.i], s[L.lam], s[L.M], s[L.v_amp]
+        x, z = s[L.x], s[L.z]
+        v_end, v_mean = chain.amplifier_step(v_amp, u_held, self.cfg.rig.amplifier, h)
+        H_new, x_new, M_new = self.coil.solve_field(lam, i, M, v_mean, h, x, self.hem.update,
+                                                    self.newton_iterations)
+        i_new = self.coil.current(H_new)
+        lam_new = lam + h * v_mean - 0.5 * h * self.coil.R * (i + i_new)
+        F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
+        z_new = ca.mtimes(ca.DM(self.Phi), z) + ca.DM(self.G0) * F + ca.DM(self.G1) * F_new
+        return ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new), v_mean
 
     @cached_property
     def step_function(self) -> ca.Function:

@@ -24,6 +24,7 @@ from ..config.schema import ActuatorConfig
 from ..hem import HEM
 
 MU0 = 4e-7 * math.pi  # H/m, the value the paper uses
+RESIDUAL_TOL = 1e-6   # A/m of flux-balance residual (fields are ~1e5 A/m): converged
 
 
 class CoilModel:
@@ -57,15 +58,16 @@ class CoilModel:
         return (self.flux(H_new, M_new) - lam_k - dt * v_mean
                 + 0.5 * dt * self.R * (i_k + i_new)) / self.flux_gain
 
-    def solve_field(self, lam_k, i_k, M_k, v_mean, dt, evaluate, iterations: int):
+    def solve_field(self, lam_k, i_k, M_k, v_mean, dt, x_k, update, iterations: int):
         """End-of-step field H', and the HEM state x' and magnetization M' it implies.
 
-        ``evaluate(H) -> (x', M', dM'/dH)`` is the HEM step at a trial field. The start is
-        the reversible prediction (no switching, slope 1 + chi); the residual's slope is
-        at least 1 + dt R / (2 N A mu0 n) everywhere (vacuum flux and resistance; the HEM
-        only adds), which turns the first residual into a bracket; Newton steps that leave
-        the bracket are replaced by bisection. ``iterations`` corrections follow the start,
-        each with one evaluation of the HEM.
+        ``update(x, H, dt) -> (x', M', dM'/dH)`` is the HEM step at a trial field. The
+        start is the reversible prediction (no switching, slope 1 + chi); the residual's
+        slope is at least 1 + dt R / (2 N A mu0 n) everywhere (vacuum flux and resistance;
+        the HEM only adds), which turns the first residual into a bracket; Newton steps
+        that leave the bracket are replaced by bisection. Up to ``iterations`` corrections
+        follow, each with one HEM evaluation; with MX arguments the remaining ones are
+        skipped (a CasADi conditional) once the residual is below RESIDUAL_TOL.
         """
         c_R = 0.5 * dt * self.R / (self.flux_gain * self.n)   # residual per A/m from R
         H_k = self.field(i_k)
@@ -73,21 +75,39 @@ class CoilModel:
         H = H_k - r_k / (1 + 1 / self.hem.kernel.eta + c_R)
         slope_min = 1 + c_R
 
-        def residual(H):
-            x, M, dM = evaluate(H)
+        def evaluate(H, x_k, lam_k, i_k, v_mean):
+            x, M, dM = update(x_k, H, dt)
             return self.flux_residual(lam_k, i_k, v_mean, dt, H, M), 1 + dM + c_R, x, M
 
-        r, d, x, M = residual(H)
-        lo = ca.if_else(r > 0, H - r / slope_min, H)
-        hi = ca.if_else(r > 0, H, H - r / slope_min)
-        for _ in range(iterations):
+        def iteration(H, lo, hi, r, d, _x, _M, x_k, lam_k, i_k, v_mean):
             step = r / d
             H_newton = H - step
             inside = ca.logic_and(H_newton > lo, H_newton < hi)
             # below rounding the Newton point coincides with a bracket end: stay put
             settled = ca.fabs(step) <= 1e-13 * ca.fabs(H) + 1e-12
             H = ca.if_else(settled, H, ca.if_else(inside, H_newton, 0.5 * (lo + hi)))
-            r, d, x, M = residual(H)
-            lo = ca.if_else(r < 0, H, lo)
-            hi = ca.if_else(r > 0, H, hi)
-        return H, x, M
+            r, d, x, M = evaluate(H, x_k, lam_k, i_k, v_mean)
+            return H, ca.if_else(r < 0, H, lo), ca.if_else(r > 0, H, hi), r, d, x, M
+
+        r, d, x, M = evaluate(H, x_k, lam_k, i_k, v_mean)
+        lo = ca.if_else(r > 0, H - r / slope_min, H)
+        hi = ca.if_else(r > 0, H, H - r / slope_min)
+        state = (H, lo, hi, r, d, x, M)
+        ctx = (x_k, lam_k, i_k, v_mean)
+        if isinstance(H, ca.MX):
+            body = self._conditional_iteration(iteration, state, ctx)
+            for _ in range(iterations):
+                settled = ca.fabs(state[3]) <= RESIDUAL_TOL
+                state = body(ca.logic_not(settled), *state, *ctx)
+        else:
+            for _ in range(iterations):
+                state = iteration(*state, *ctx)
+        return state[0], state[5], state[6]
+
+    def _conditional_iteration(self, iteration, state, ctx) -> ca.Function:
+        """Function(flag, state..., ctx...) -> state: the iteration if flag, else identity."""
+        syms = [ca.MX.sym(f"a{j}", v.sparsity()) for j, v in enumerate((*state, *ctx))]
+        st, cx = syms[:len(state)], syms[len(state):]
+        step = ca.Function("newton_step", syms, list(iteration(*st, *cx)))
+        keep = ca.Function("newton_settled", syms, st)
+        return ca.Function.conditional("newton", [keep], step)
