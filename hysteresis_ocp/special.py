@@ -37,13 +37,21 @@ _MID = 4.0
 _INV_SQRT_PI = 1.0 / math.sqrt(math.pi)
 
 
+def _exp_small(t):
+    """exp(t) for 0 <= t <= 0.22 by its Taylor polynomial (error below 1e-16)."""
+    total = 1.0
+    for k in range(12, 0, -1):
+        total = 1 + t * total / k
+    return total
+
+
 def _erfcx_small(y):
     """erfcx on [0, 0.46875]: Cody's erf rational, then exp(y^2) (1 - erf)."""
     z = y * y
     num, den = _A[4] * z, z
     for a, b in zip(_A[:3], _B[:3]):
         num, den = (num + a) * z, (den + b) * z
-    return ca.exp(z) * (1 - y * (num + _A[3]) / (den + _B[3]))
+    return _exp_small(z) * (1 - y * (num + _A[3]) / (den + _B[3]))
 
 
 def _erfcx_mid(y):
@@ -81,16 +89,25 @@ def erfcx_nonneg(y):
     return ca.if_else(y <= _SMALL, small, ca.if_else(y <= _MID, mid, tail))
 
 
-def log_erfcx(z):
-    """log(erfcx(z)) for any real z, without overflow or cancellation.
+def erfcx_parts(z):
+    """(s, a, q) with erfcx(z) = q / a, a = exp(-s), for any real z, all finite.
 
-    For z < 0: log erfcx(z) = z^2 + log(2 - exp(-z^2) erfcx(-z)); the second term lies
-    in [log 1, log 2].
+    z >= 0: s = 0, a = 1, q = erfcx(z) in (0, 1].
+    z < 0:  s = z^2, a = exp(-z^2), q = 2 - exp(-z^2) erfcx(-z) in [1, 2).
+    So 1/erfcx(z) = a/q never overflows, log erfcx(z) = s + log q never loses the
+    exp(-z^2) decay, and callers needing both share one exp and one erfcx.
     """
     e = erfcx_nonneg(ca.if_else(z >= 0, z, -z))
     zn = _clamp(z, hi=0.0)
-    neg = zn * zn + ca.log(2 - ca.exp(-zn * zn) * e)
-    return ca.if_else(z >= 0, ca.log(e), neg)
+    s = zn * zn
+    a = ca.exp(-s)
+    return s, a, ca.if_else(z >= 0, e, 2 - a * e)
+
+
+def log_erfcx(z):
+    """log(erfcx(z)) for any real z, without overflow or cancellation."""
+    s, _, q = erfcx_parts(z)
+    return s + ca.log(q)
 
 
 def sigmoid(r):

@@ -507,12 +507,10 @@ def test_hem_quadrature_major_loop_8x8_within_few_percent(convergence):
     assert convergence["major"][(8, 8)] <= 0.03   # measured 1.6 %
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "finding, not a code bug: with the oty77 densities the 8 x 8 grid misses most of the "
-    "minor loop around the 40 kA/m bias (measured 17 % RMS of the loop's M range; its "
-    "loop area is a third of the reference); the interaction grid needs ~32 nodes"))
-def test_hem_quadrature_minor_loop_8x8_within_few_percent(convergence):
-    assert convergence["minor"][(8, 8)] <= 0.05
+def test_hem_quadrature_minor_loop_8x8_is_too_coarse(convergence):
+    # why the default grid is 8 x 32: with 8 interaction nodes the minor loop around the
+    # 40 kA/m bias is missed (measured 17 % RMS of the loop's M range)
+    assert convergence["minor"][(8, 8)] > 0.05 > convergence["minor"][(8, 32)]
 
 
 def test_hem_quadrature_minor_loop_is_limited_by_the_interaction_grid(convergence):

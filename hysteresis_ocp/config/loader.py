@@ -83,10 +83,40 @@ def validate_config(data: Any, source: str = "<config>") -> ActuatorConfig:
         raise ConfigError(format_validation_error(source, err)) from None
 
 
-def load_config(path: str | Path) -> ActuatorConfig:
-    """Load and validate an actuator config; ``path`` may name a packaged config."""
+def load_config(path: str | Path | None) -> ActuatorConfig:
+    """Load and validate an actuator config; ``path`` may name a packaged config.
+
+    A config may start with ``extends: BASE.yaml`` (relative to its own folder, or a
+    packaged name): its keys are then merged over the base's, section by section."""
     path = resolve_config_path(path)
-    return validate_config(read_yaml(path), str(path))
+    return validate_config(read_config_data(path), str(path))
+
+
+def read_config_data(path: Path, _seen=()) -> dict:
+    data = read_yaml(path)
+    if not isinstance(data, dict) or "extends" not in data:
+        return data
+    base_name = data.pop("extends")
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{path}: extends: must be a file name")
+    base = Path(base_name)
+    base = base if base.is_absolute() else path.parent / base
+    if not base.exists():
+        base = resolve_config_path(base_name)
+    if base.resolve() in _seen:
+        raise ConfigError(f"{path}: extends: {base_name} forms a cycle")
+    return deep_merge(read_config_data(base, (*_seen, path.resolve())), data)
+
+
+def deep_merge(base: dict, over: dict) -> dict:
+    """base with over's keys replacing or (for mappings) merging into base's. A mapping
+    whose ``type`` differs from the base's (a density of another kind) replaces it."""
+    out = dict(base)
+    for k, v in over.items():
+        b = out.get(k)
+        mergeable = isinstance(v, dict) and isinstance(b, dict) and v.get("type", b.get("type")) == b.get("type")
+        out[k] = deep_merge(b, v) if mergeable else v
+    return out
 
 
 def packaged_config_dir() -> Path:

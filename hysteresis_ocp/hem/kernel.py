@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..special import log_erfcx, sigmoid
+from ..special import erfcx_parts, sigmoid
 
 MODES = ("rate_dependent", "rate_independent", "reversible")
 
@@ -76,18 +76,22 @@ class KernelParameters:
         return math.sqrt(2 / (math.pi * self.gamma * self.eta))
 
 
+def _parts(He, Hc, p: KernelParameters):
+    """erfcx_parts of z1 = -a (He + Hc) and z2 = -a (Hc - He)."""
+    return erfcx_parts(-p.a * (He + Hc)), erfcx_parts(-p.a * (Hc - He))
+
+
 def log_inverse_erfcx_args(He, Hc, p: KernelParameters):
     """(lg1, lg2) = (-log erfcx(z1), -log erfcx(z2)), the parameter-free parts of the
     log-likelihoods: log p(+-) = log(rate_prefactor) + lg1, likewise p(-+) with lg2."""
-    z1 = -p.a * (He + Hc)
-    z2 = -p.a * (Hc - He)
-    return -log_erfcx(z1), -log_erfcx(z2)
+    (s1, _, q1), (s2, _, q2) = _parts(He, Hc, p)
+    return -s1 - ca.log(q1), -s2 - ca.log(q2)
 
 
 def switching_rates(He, Hc, p: KernelParameters):
-    """Likelihoods (p(+-), p(-+)) in 1/s. For reports and tests; the step uses logs."""
-    lg1, lg2 = log_inverse_erfcx_args(He, Hc, p)
-    return p.rate_prefactor * ca.exp(lg1), p.rate_prefactor * ca.exp(lg2)
+    """Likelihoods (p(+-), p(-+)) in 1/s."""
+    (_, a1, q1), (_, a2, q2) = _parts(He, Hc, p)
+    return p.rate_prefactor * a1 / q1, p.rate_prefactor * a2 / q2
 
 
 def fraction_step(x, He, Hc, dt, p: KernelParameters):
@@ -103,38 +107,40 @@ def fraction_step(x, He, Hc, dt, p: KernelParameters):
 
 def local_magnetization(x, He, Hc, p: KernelParameters):
     """Kernel magnetization x <M+> + (1 - x) <M->, in field units."""
-    return _magnetization(x, He, p, _log_args(He, Hc, p))
+    return _magnetization(x, He, p, _inverse_erfcx(He, Hc, p))
 
 
 def kernel_update(x, He, Hc, dt, p: KernelParameters):
     """(x', M') for one step: the fraction after the step and the kernel magnetization
-    with that fraction at He. Shares the log-likelihoods between the two."""
-    lg = _log_args(He, Hc, p)
+    with that fraction at He. The likelihoods and well averages share one evaluation of
+    1/erfcx per argument (five transcendental calls per kernel in all)."""
     if p.mode == "reversible":
-        x_new = x
-    elif p.mode == "rate_independent":
+        return x, _magnetization(x, He, p, None)
+    if p.mode == "rate_independent":
         x_new = relaxed_fraction(x, He, Hc)
-    else:
-        lg1, lg2 = lg
-        x_eq = sigmoid(lg2 - lg1)
-        decay = ca.exp(-p.rate_prefactor * dt * (ca.exp(lg1) + ca.exp(lg2)))
-        x_new = x_eq + (x - x_eq) * decay
-    return x_new, _magnetization(x_new, He, p, lg)
+        return x_new, _magnetization(x_new, He, p, None)
+    (s1, a1, q1), (s2, a2, q2) = _parts(He, Hc, p)
+    g = (a1 / q1, a2 / q2)                       # 1/erfcx(z1), 1/erfcx(z2)
+    x_eq = sigmoid(s1 - s2 + ca.log(q1 / q2))    # p(-+)/(p(+-) + p(-+)), stable
+    decay = ca.exp(-p.rate_prefactor * dt * (g[0] + g[1]))
+    x_new = x_eq + (x - x_eq) * decay
+    return x_new, _magnetization(x_new, He, p, g)
 
 
-def _log_args(He, Hc, p: KernelParameters):
-    """The log-likelihoods where the mode and options need them, else None."""
-    if p.mode == "rate_dependent":
-        return log_inverse_erfcx_args(He, Hc, p)
-    return None
+def _inverse_erfcx(He, Hc, p: KernelParameters):
+    """(1/erfcx(z1), 1/erfcx(z2)) where the mode and options need them, else None."""
+    if p.mode != "rate_dependent":
+        return None
+    (_, a1, q1), (_, a2, q2) = _parts(He, Hc, p)
+    return a1 / q1, a2 / q2
 
 
-def _magnetization(x, He, p: KernelParameters, lg):
+def _magnetization(x, He, p: KernelParameters, g):
     rev = He / p.eta
-    if lg is None or not p.thermal_average:
+    if g is None or not p.thermal_average:
         return rev + p.M_R * (2 * x - 1)
     s = p.thermal_scale
-    return rev + x * (p.M_R + s * ca.exp(lg[0])) - (1 - x) * (p.M_R + s * ca.exp(lg[1]))
+    return rev + x * (p.M_R + s * g[0]) - (1 - x) * (p.M_R + s * g[1])
 
 
 def relaxed_fraction(x, He, Hc):

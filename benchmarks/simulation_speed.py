@@ -1,0 +1,58 @@
+"""Plant simulation speed as a real-time factor (signal seconds per wall-clock second).
+
+Run:  python benchmarks/simulation_speed.py [--seconds 1.0]
+
+For the default grid (configs/oty77.yaml, 8 x 32 kernels) and a fine grid (16 x 64), one
+second of a 300 Hz, 1 V DAC sine at the 10 kHz rig rate after the magnetization half
+cycle. Prints the build time (CasADi graph and C compilation, or loading the cached
+library) separately from the simulation time. Target of issue 2: real-time factor >= 100
+on the default grid.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from hysteresis_ocp.config import load_config
+from hysteresis_ocp.config.loader import deep_merge, read_config_data, resolve_config_path
+from hysteresis_ocp.config import validate_config
+from hysteresis_ocp.plant import Actuator
+from hysteresis_ocp.plant.protocol import prepare
+
+
+def measure(cfg, seconds: float) -> dict:
+    t0 = time.perf_counter()
+    act = Actuator(cfg)
+    act.step_function
+    build = time.perf_counter() - t0
+    prepared = prepare(act)
+    n = int(round(seconds / act.dt))
+    u = np.sin(2 * np.pi * 300 * act.dt * np.arange(n))
+    act.simulate(u[:10], s0=prepared.state)          # runner for the chunk size, warm
+    t0 = time.perf_counter()
+    act.simulate(u, s0=prepared.state)
+    wall = time.perf_counter() - t0
+    return {"kernels": act.hem.n, "substeps": act.substeps, "build_s": build,
+            "wall_s": wall, "us_per_sample": 1e6 * wall / n, "real_time_factor": seconds / wall}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seconds", type=float, default=1.0)
+    args = p.parse_args()
+    base = read_config_data(resolve_config_path("oty77.yaml"))
+    grids = {"default 8x32": load_config("oty77.yaml"),
+             "fine 16x64": validate_config(deep_merge(
+                 base, {"material": {"grid": {"n_coercive": 16, "n_interaction": 64}}}))}
+    print(f"{'grid':14s} {'kernels':>7s} {'substeps':>8s} {'build s':>8s} {'us/sample':>10s} "
+          f"{'real-time factor':>17s}")
+    for name, cfg in grids.items():
+        r = measure(cfg, args.seconds)
+        print(f"{name:14s} {r['kernels']:7d} {r['substeps']:8d} {r['build_s']:8.2f} "
+              f"{r['us_per_sample']:10.1f} {r['real_time_factor']:17.3f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,108 @@
+"""The hocp command: one-line errors with exit code 2, nothing overwritten, and a run
+that writes what it promises."""
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import CONFIGS
+
+HOCP = [sys.executable, "-m", "hysteresis_ocp.cli.main"]
+
+
+def hocp(*args, cwd=None):
+    return subprocess.run([*HOCP, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def assert_clean_error(proc, *fragments):
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for f in fragments:
+        assert f in lines[0], lines[0]
+
+
+@pytest.fixture(scope="module")
+def quick_config(tmp_path_factory):
+    """The default actuator with a small grid and no magnetization, for fast runs."""
+    d = tmp_path_factory.mktemp("cfg")
+    (d / "quick.yaml").write_text(
+        f"extends: {CONFIGS / 'oty77.yaml'}\nname: quick\n"
+        "material: {grid: {n_coercive: 4, n_interaction: 8}}\n"
+        "protocol: {magnetization: null}\n")
+    return d / "quick.yaml"
+
+
+def test_help_explains_every_option():
+    out = hocp("simulate", "--help").stdout
+    for opt in ("--config", "--plant", "--freq", "--input", "--amplitude", "--offset",
+                "--periods", "--out", "--force", "--quiet"):
+        assert opt in out
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--freq", "5000"], ["--freq 5000", "Nyquist", "5000 Hz"]),
+    (["--freq", "-1"], ["--freq -1", "> 0"]),
+    (["--freq", "100", "--amplitude", "12"], ["--amplitude 12", "+-10 V"]),
+    (["--freq", "100", "--periods", "0"], ["--periods 0", "> 0"]),
+    (["--freq", "abc"], ["--freq", "invalid float"]),
+    ([], ["--freq", "--input", "required"]),
+    (["--freq", "100", "--config", "missing.yaml"], ["missing.yaml", "no such config"]),
+])
+def test_bad_arguments(args, fragments, tmp_path):
+    assert_clean_error(hocp("simulate", *args, "--out", str(tmp_path / "o")), *fragments)
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_config_file(tmp_path):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\nstructure: {{lumped: {{mass_kg: -1}}}}\n")
+    assert_clean_error(hocp("simulate", "--freq", "100", "--plant", str(cfg)),
+                       "structure.lumped.mass_kg", "greater than 0")
+
+
+@pytest.mark.parametrize("content, fragment", [
+    ("t_s,V_dac_V\n0,0.1\n0.0001,nan\n", "NaN"),
+    ("t_s,V_dac_V\n0,0.1\n0.0002,0.2\n0.0003,0.1\n", "uniformly spaced"),
+    ("t_s,volts\n0,0.1\n0.0001,0.2\n", "no column 'V_dac_V'"),
+    ("t_s,V_dac_V\n0,0.1\n", "at least 2 samples"),
+    ("t_s,V_dac_V\n0,x\n0.0001,0.2\n", "non-numeric"),
+])
+def test_bad_input_csv(tmp_path, content, fragment):
+    f = tmp_path / "u.csv"
+    f.write_text(content)
+    assert_clean_error(hocp("simulate", "--input", str(f), "--out", str(tmp_path / "o")),
+                       str(f), fragment)
+
+
+def test_run_writes_results_and_never_overwrites(quick_config, tmp_path):
+    out = tmp_path / "run"
+    proc = hocp("simulate", "--plant", str(quick_config), "--freq", "500", "--amplitude", "1",
+                "--periods", "3", "--out", str(out), "--quiet")
+    assert proc.returncode == 0 and proc.stdout == "", proc.stderr
+    assert {p.name for p in out.iterdir()} == {"simulate.csv", "summary.json", "loops.png",
+                                                "signals.png"}
+    rows = list(csv.DictReader(open(out / "simulate.csv")))
+    assert len(rows) == 61 and set(rows[0]) >= {"t_s", "V_dac_V", "i_A", "H_A_per_m",
+                                                  "M_A_per_m", "y_m", "y_meas_m"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["samples"] == 60 and summary["displacement_peak_to_peak_m"] > 1e-6
+    before = (out / "simulate.csv").read_bytes()
+    again = hocp("simulate", "--plant", str(quick_config), "--freq", "200", "--out", str(out))
+    assert_clean_error(again, str(out), "--force")
+    assert (out / "simulate.csv").read_bytes() == before
+    forced = hocp("simulate", "--plant", str(quick_config), "--freq", "200", "--periods", "1",
+                  "--out", str(out), "--force", "--quiet")
+    assert forced.returncode == 0 and len(list(csv.reader(open(out / "simulate.csv")))) == 52
+
+
+def test_csv_input_round_trip(quick_config, tmp_path):
+    f = tmp_path / "u.csv"
+    f.write_text("t_s,V_dac_V\n" + "".join(f"{k * 1e-4:.4f},{0.2 * (k % 7)}\n" for k in range(30)))
+    proc = hocp("simulate", "--plant", str(quick_config), "--input", str(f), "--out",
+                str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    rows = list(csv.DictReader(open(tmp_path / "o" / "simulate.csv")))
+    assert float(rows[3]["V_dac_V"]) == pytest.approx(0.6, abs=1e-3)   # DAC LSB 0.3 mV

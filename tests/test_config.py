@@ -1,0 +1,89 @@
+"""Config loading: YAML numbers, extends, and one clean error per class of bad input."""
+import pytest
+
+from conftest import CONFIGS, config_data, variant
+from hysteresis_ocp.config import ConfigError, load_config, validate_config
+from hysteresis_ocp.config.loader import deep_merge
+
+
+def test_packaged_default_loads_with_yaml12_floats():
+    cfg = load_config("oty77.yaml")
+    assert cfg.material.tau_s == 1.15e-4 and cfg.material.M_R_A_per_m == 190e3
+    assert cfg.rig.dac.bits == 16 and isinstance(cfg.rig.dac.bits, int)
+
+
+def test_extends_merges_sections():
+    rod = load_config(CONFIGS / "oty77-rod.yaml")
+    base = load_config(CONFIGS / "oty77.yaml")
+    assert rod.structure.model == "rod" and rod.structure.lumped == base.structure.lumped
+    assert rod.material == base.material and rod.force.a1_N_per_A_m != base.force.a1_N_per_A_m
+
+
+def bad(**sections):
+    with pytest.raises(ConfigError) as e:
+        validate_config(deep_merge(config_data(), sections), "c.yaml")
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("c.yaml: ")
+    return msg
+
+
+def test_unknown_key_is_named():
+    assert bad(coil={"resistence_ohm": 3.7}) == "c.yaml: coil.resistence_ohm: unknown key"
+
+
+def test_missing_key_is_named():
+    data = config_data()
+    del data["structure"]["lumped"]["mass_kg"]
+    with pytest.raises(ConfigError, match=r"structure\.lumped\.mass_kg: missing key"):
+        validate_config(data, "c.yaml")
+
+
+def test_wrong_type_is_named():
+    msg = bad(rig={"dac": {"bits": "sixteen"}})
+    assert msg.startswith("c.yaml: rig.dac.bits:") and "integer" in msg
+
+
+@pytest.mark.parametrize("sections, where, allowed", [
+    ({"structure": {"lumped": {"mass_kg": -0.013}}}, "structure.lumped.mass_kg", "greater than 0"),
+    ({"material": {"grid": {"n_coercive": 0}}}, "material.grid.n_coercive", "greater than or equal to 1"),
+    ({"rig": {"adc": {"bits": 0}}}, "rig.adc.bits", "greater than or equal to 1"),
+    ({"material": {"tau_s": 0.0}}, "material.tau_s", "greater than 0"),
+    ({"material": {"interaction": {"type": "normal", "std_A_per_m": -1.0}}},
+     "material.interaction.std_A_per_m", "greater than 0"),
+])
+def test_non_physical_values_name_key_and_range(sections, where, allowed):
+    msg = bad(**sections)
+    assert msg.startswith(f"c.yaml: {where}: ") and allowed in msg
+
+
+def test_selected_structure_must_be_present():
+    assert "section 'rod' is missing" in bad(structure={"model": "rod"})
+
+
+def test_tabulated_density_checked():
+    msg = bad(material={"coercive": {"type": "tabulated", "points_A_per_m": [2.0, 1.0],
+                                     "values": [1.0, 1.0]}})
+    assert "strictly increasing" in msg
+
+
+def test_unreadable_and_malformed_files(tmp_path):
+    with pytest.raises(ConfigError, match="no such config file"):
+        load_config(tmp_path / "nope.yaml")
+    f = tmp_path / "broken.yaml"
+    f.write_text("material: {chi_m: 3.3\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(f)
+    f.write_text("- a list\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_config(f)
+
+
+def test_extends_cycle_is_reported(tmp_path):
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
+    with pytest.raises(ConfigError, match="cycle"):
+        load_config(tmp_path / "a.yaml")
+
+
+def test_variant_helper_validates():
+    assert variant(numerics={"substeps": 4}).numerics.substeps == 4

@@ -1,0 +1,136 @@
+"""The plant: linear limit against an independent analytic transfer function, exact
+structural discretization, stability with Table 2 at 10 kHz, convergence under step
+refinement, the distributed rod's first mode."""
+import numpy as np
+import pytest
+import scipy.signal as sig
+from scipy.integrate import solve_ivp
+
+from conftest import variant
+from hysteresis_ocp.plant import Actuator
+from hysteresis_ocp.plant.coil import MU0
+from hysteresis_ocp.plant.structure import (first_mode_Hz, foh_discretize, lumped_state_space,
+                                            rod_state_space, static_compliance,
+                                            structure_state_space)
+
+
+def steady_response(act, u_of_t, f, amplitude, signal="y"):
+    """Complex gain from a DAC sine to ``signal`` at sample instants, after settling."""
+    w, dt = 2 * np.pi * f, act.dt
+    periods = max(3, int(0.05 * f))
+    n = int(round((int(np.ceil(0.02 * f)) + periods) / (f * dt)))
+    res = act.simulate(amplitude * np.sin(w * dt * np.arange(n)))
+    t, y = res.t[1:], res[signal][1:]
+    keep = t > t[-1] - periods / f
+    A = np.column_stack([np.sin(w * t[keep]), np.cos(w * t[keep]), np.ones(keep.sum())])
+    c = np.linalg.lstsq(A, y[keep], rcond=None)[0]
+    return (c[0] + 1j * c[1]) / amplitude
+
+
+def analytic_zoh_response(cfg, f):
+    """DAC volts -> displacement of amplifier, coil and lumped structure in the linear
+    limit, written out here from the parameters (not from the package), discretized
+    exactly for the DAC's zero-order hold by scipy."""
+    n, A, chi = cfg.coil.turns_per_m, cfg.geometry.area_m2, cfg.material.chi_m
+    N = n * cfg.geometry.length_m
+    L = N * A * MU0 * n * (1 + chi)                    # solenoid with mu_r = 1 + chi
+    R = cfg.coil.resistance_ohm
+    Ga, wa = cfg.rig.amplifier.gain_V_per_V, 2 * np.pi * cfg.rig.amplifier.bandwidth_Hz
+    s = cfg.structure.lumped
+    num = [Ga * wa * A * cfg.force.a1_N_per_A_m * chi * n]
+    den = np.polymul(np.polymul([1, wa], [L, R]),
+                     [s.mass_kg, s.damping_N_s_per_m, s.stiffness_N_per_m])
+    numd, dend, _ = sig.cont2discrete((num, den), 1 / cfg.rig.sample_rate_Hz, "zoh")
+    z = np.exp(2j * np.pi * f / cfg.rig.sample_rate_Hz)
+    return np.polyval(numd.ravel(), z) / np.polyval(dend, z)
+
+
+@pytest.mark.parametrize("f", [10, 100, 300, 500, 1000])
+def test_linear_limit_matches_analytic_transfer_function(linear_cfg, f):
+    act = Actuator(linear_cfg, quantize=False)
+    G = steady_response(act, None, f, 0.1)
+    ref = analytic_zoh_response(linear_cfg, f)
+    assert abs(G / ref - 1) <= 0.01          # measured: 0.37 % at 1 kHz, 2 substeps
+
+
+def test_linear_limit_error_falls_at_second_order_with_substeps(linear_cfg):
+    errs = []
+    for m in (1, 2, 4):
+        cfg = variant(material={"kernel": "reversible"}, protocol={"magnetization": None},
+                      numerics={"substeps": m})
+        G = steady_response(Actuator(cfg, quantize=False), None, 1000, 0.1)
+        errs.append(abs(G / analytic_zoh_response(cfg, 1000) - 1))
+    order = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(order > 1.4), (errs, order)  # measured 1.1e-2, 3.8e-3, 1.1e-3: 1.6, 1.7
+
+
+def test_foh_discretization_is_exact_for_a_ramp():
+    ss = lumped_state_space(variant().structure.lumped)
+    dt = 1e-4
+    Phi, G0, G1 = foh_discretize(ss, dt)
+    x0, u0, u1 = np.array([1e-6, -2e-3]), 3.0, -5.0
+    ref = solve_ivp(lambda t, x: ss.A @ x + ss.B[:, 0] * (u0 + (u1 - u0) * t / dt), (0, dt),
+                    x0, method="Radau", rtol=1e-12, atol=1e-18).y[:, -1]
+    got = Phi @ x0 + G0[:, 0] * u0 + G1[:, 0] * u1
+    assert np.allclose(got, ref, rtol=1e-8, atol=1e-16)
+
+
+def test_table2_structure_is_stiff_yet_the_discretization_is_stable(default_cfg):
+    act = Actuator(default_cfg)
+    poles = np.linalg.eigvals(act.structure.A)
+    assert poles.real.min() * act.dt < -16    # fast pole -1.68e5 rad/s: RK4 would need substeps
+    assert np.max(np.abs(np.linalg.eigvals(act.Phi))) < 1
+    # a constant force held for many samples settles at the static deflection F/k
+    z = np.zeros(act.mech.n)
+    for _ in range(400):
+        z = act.Phi @ z + (act.G0 + act.G1)[:, 0] * 1.0
+    assert (act.C_y @ z).item() == pytest.approx(1 / default_cfg.structure.lumped.stiffness_N_per_m,
+                                                 rel=1e-9)
+
+
+def test_hysteretic_plant_converges_under_substep_refinement():
+    """Default (rate-dependent, hysteretic) plant, a 500 Hz drive: the sampled
+    displacement converges as the integration step is refined. First order: the HEM
+    fractions advance with the end-of-step field (measured 1.5e-7, 7.8e-8, 3.9e-8 m
+    against 16 substeps, on a 32 um peak-to-peak response)."""
+    def run(m):
+        cfg = variant(protocol={"magnetization": None}, numerics={"substeps": m})
+        act = Actuator(cfg, quantize=False)
+        u = 0.8 * np.sin(2 * np.pi * 500 * act.dt * np.arange(100))
+        return act.simulate(u)["y"]
+    ref = run(16)
+    errs = [np.max(np.abs(run(m) - ref)) for m in (1, 2, 4)]
+    assert errs[0] / errs[1] > 1.6 and errs[1] / errs[2] > 1.6
+    assert errs[0] < 0.01 * np.ptp(ref)
+
+
+def test_rod_first_mode_near_4kHz_and_mesh_converged():
+    cfg = variant("oty77-rod.yaml")
+    ss = structure_state_space(cfg)
+    assert 3.8e3 <= first_mode_Hz(ss) <= 4.3e3
+    f = np.linspace(500, 8000, 751)
+    G = np.abs(ss.frequency_response(f))
+    peak = f[np.argmax(G)]
+    assert 3.8e3 <= peak <= 4.3e3 and G.max() > 2 * static_compliance(ss)
+    fine = cfg.structure.rod.model_copy(update={"n_elements": 80})
+    assert first_mode_Hz(rod_state_space(fine, 0.1, 1.27e-4)) == pytest.approx(first_mode_Hz(ss),
+                                                                              rel=1e-3)
+
+
+def test_rod_statics_match_a_clamped_bar():
+    cfg = variant("oty77-rod.yaml")
+    rod = cfg.structure.rod
+    ss = structure_state_space(cfg)
+    assert static_compliance(ss) == pytest.approx(
+        cfg.geometry.length_m / (rod.youngs_modulus_Pa * cfg.geometry.area_m2), rel=1e-9)
+    # without tip mass and damping the first mode is the quarter wave c/(4 l)
+    bare = rod.model_copy(update={"tip_mass_kg": 0.0, "damping_Pa_s": 0.0, "n_elements": 80})
+    c = np.sqrt(rod.youngs_modulus_Pa / rod.density_kg_per_m3)
+    assert first_mode_Hz(rod_state_space(bare, 0.1, 1.27e-4)) == pytest.approx(c / 0.4, rel=1e-3)
+
+
+def test_rod_plant_simulates(default_cfg):
+    cfg = variant("oty77-rod.yaml", protocol={"magnetization": None})
+    act = Actuator(cfg)
+    res = act.simulate(0.5 * np.sin(2 * np.pi * 200 * act.dt * np.arange(200)))
+    assert np.all(np.isfinite(res["y"])) and 5e-6 < np.ptp(res["y"]) < 2e-4
