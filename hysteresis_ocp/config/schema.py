@@ -186,6 +186,40 @@ class Numerics(Section):
                                         "iterations of the implicit coil/HEM solve per step")
 
 
+class Weights(Section):
+    """Cost (27)-(28), discretized: J = 1/2 sum_k dt (Q e_k^2 + R u_k^2) + 1/2 P e_N^2."""
+
+    Q_per_m2_s: NonNeg = Field(1e12, description="tracking weight, 1/(m^2 s)")
+    R_per_V2_s: NonNeg = Field(1e-6, description="input weight, 1/(V^2 s) (DAC volts)")
+    P_per_m2: NonNeg = Field(0.0, description="terminal weight, 1/m^2")
+
+
+class Reference(Section):
+    amplitude_m: Pos = Field(30e-6, description="sine amplitude of the reference, m")
+    periods: Pos = Field(4.25, description="horizon in reference periods")
+
+
+class Ipopt(Section):
+    max_iter: int = Field(200, ge=1)
+    tol: Pos = 1e-8
+    print_level: int = Field(0, ge=0, le=12)
+    options: dict[str, Union[int, float, str]] = Field(
+        default_factory=dict, description="further IPOPT options, passed as they are")
+
+
+class OCP(Section):
+    """The offline optimal tracking problem (Section 4.2)."""
+
+    input: Literal["voltage", "field"] = "voltage"
+    reference: Reference = Reference()
+    weights: Weights = Weights()
+    current_peak_A: Optional[Pos] = Field(None, description="bound on |i|; default "
+                                          "sqrt(2) times the coil rating")
+    rms_current_bound: bool = Field(True, description="keep the current's rms over the "
+                                    "horizon within the coil rating")
+    ipopt: Ipopt = Ipopt()
+
+
 class ActuatorConfig(Section):
     """A complete actuator and test rig: the design model or the plant."""
 
@@ -199,6 +233,7 @@ class ActuatorConfig(Section):
     rig: Rig
     protocol: Protocol
     numerics: Numerics = Numerics()
+    ocp: OCP = OCP()
     initial_state: Literal["virgin", "positive", "negative"] = Field(
         "virgin", description="moment fractions before the protocol: virgin (1/2) or "
         "saturated, each then settled in the bias field")

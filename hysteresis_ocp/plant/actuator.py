@@ -65,6 +65,7 @@ class SimulationResult:
     t: np.ndarray
     signals: dict
     state: np.ndarray = field(repr=False)
+    states: np.ndarray | None = field(default=None, repr=False)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -126,18 +127,39 @@ class Actuator:
         return s, out
 
     def _substep(self, s, u_held):
-        """One integration step of length h with the DAC output u_held."""
+        """One integration step of length h with the DAC output u_held (simulator: the
+        end-of-step field comes from the coil's Newton solve)."""
         L, h = self.layout, self.h
-        i, lam, M, v_amp = s[L.i], s[L.lam], s[L.M], s[L.v_amp]
-        x, z = s[L.x], s[L.z]
-        v_end, v_mean = chain.amplifier_step(v_amp, u_held, self.cfg.rig.amplifier, h)
-        H_new, x_new, M_new = self.coil.solve_field(lam, i, M, v_mean, h, x, self.hem.update,
+        v_end, v_mean = chain.amplifier_step(s[L.v_amp], u_held, self.cfg.rig.amplifier, h)
+        H_new, x_new, M_new = self.coil.solve_field(s[L.lam], s[L.i], s[L.M], v_mean, h,
+                                                    s[L.x], self.hem.update,
                                                     self.newton_iterations)
+        return self._advance(s, v_end, v_mean, H_new, x_new, M_new), v_mean
+
+    def substep_given_field(self, s, u_held, H_new):
+        """(state after one substep, flux residual) for a trial end-of-substep field.
+
+        The optimizer imposes residual = 0 as a constraint instead of solving for H_new:
+        the same equations as the simulator's step, without its inner iteration."""
+        L, h = self.layout, self.h
+        v_end, v_mean = chain.amplifier_step(s[L.v_amp], u_held, self.cfg.rig.amplifier, h)
+        x_new, M_new, _ = self.hem.update(s[L.x], H_new, h)
+        r = self.coil.flux_residual(s[L.lam], s[L.i], v_mean, h, H_new, M_new)
+        return self._advance(s, v_end, v_mean, H_new, x_new, M_new), r
+
+    def _advance(self, s, v_end, v_mean, H_new, x_new, M_new):
+        """The explicit part of a substep, given the end-of-substep field and HEM state."""
+        L, h = self.layout, self.h
+        i, lam, M, z = s[L.i], s[L.lam], s[L.M], s[L.z]
         i_new = self.coil.current(H_new)
         lam_new = lam + h * v_mean - 0.5 * h * self.coil.R * (i + i_new)
         F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
         z_new = ca.mtimes(ca.DM(self.Phi), z) + ca.DM(self.G0) * F + ca.DM(self.G1) * F_new
-        return ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new), v_mean
+        return ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new)
+
+    def displacement(self, s):
+        """True tip displacement of a state (m)."""
+        return ca.mtimes(ca.DM(self.C_y), s[self.layout.z])
 
     @cached_property
     def step_function(self) -> ca.Function:
@@ -172,19 +194,27 @@ class Actuator:
                 "H": float(self.coil.field(s[L.i])), "M": float(s[L.M]), "y": y,
                 "y_meas": y, "i_meas": float(s[L.i])}
 
-    def simulate(self, u_dac, s0=None, noise=None, chunk: int = 20000) -> SimulationResult:
-        """Run the rig for DAC commands u_dac (V, one per sample) from state s0."""
+    def simulate(self, u_dac, s0=None, noise=None, chunk: int = 20000,
+                 keep_states: bool = False) -> SimulationResult:
+        """Run the rig for DAC commands u_dac (V, one per sample) from state s0.
+
+        With keep_states the result's ``states`` holds the state at every sample
+        (columns 0..n), for example to initialize an optimizer."""
         u = np.asarray(u_dac, float).ravel()
         s = self.initial_state() if s0 is None else np.asarray(s0, float)
         noise = self.noise(u.size) if noise is None else np.asarray(noise, float)
         first = self.outputs_at(s)
         cols = [np.array([[first[k]] for k in OUTPUTS])]
+        states = [s.reshape(-1, 1)]
         for a in range(0, u.size, chunk):
             b = min(a + chunk, u.size)
             S, Y = self._runner(b - a)(s, u[a:b].reshape(1, -1), noise[:, a:b])
             s = np.array(S[:, -1]).ravel()
             cols.append(np.array(Y))
+            if keep_states:
+                states.append(np.array(S))
         Y = np.hstack(cols)
         sig = {k: Y[j] for j, k in enumerate(OUTPUTS)}
         sig["V_dac"] = np.append(sig["V_dac"][1:], np.nan)   # held over the following interval
-        return SimulationResult(self.dt * np.arange(u.size + 1), sig, s)
+        return SimulationResult(self.dt * np.arange(u.size + 1), sig, s,
+                                np.hstack(states) if keep_states else None)

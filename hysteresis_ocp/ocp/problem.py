@@ -1,0 +1,84 @@
+"""The tracking problem (27)-(28) on the rig's sample grid, from a config."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config.schema import ActuatorConfig
+from ..errors import InputError
+from ..plant import Actuator
+from ..plant.protocol import PreparedRig, prepare
+
+
+@dataclass
+class TrackingProblem:
+    """Track r[k] (m, relative to the remnant, k = 0..N) with DAC inputs u[0..N-1] held
+    over each sample, from the state after the magnetization protocol.
+
+    Weights per the config's ``ocp.weights``; bounds: DAC range, |i| <= current_peak,
+    and optionally the rms current over the horizon within the coil rating."""
+
+    actuator: Actuator
+    prepared: PreparedRig
+    reference: np.ndarray
+    frequency_Hz: float
+    Q: float
+    R: float
+    P: float
+    u_max: float
+    current_peak: float
+    current_rms: float | None
+
+    @property
+    def N(self) -> int:
+        return self.reference.size - 1
+
+    @property
+    def dt(self) -> float:
+        return self.actuator.dt
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.dt * np.arange(self.N + 1)
+
+
+def sine_reference(freq: float, amplitude: float, periods: float, dt: float) -> np.ndarray:
+    n = int(round(periods / freq / dt))
+    return amplitude * np.sin(2 * np.pi * freq * dt * np.arange(n + 1))
+
+
+def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None = None,
+                     periods: float | None = None, actuator: Actuator | None = None,
+                     reference: np.ndarray | None = None) -> TrackingProblem:
+    """The config's tracking problem for a sine of ``freq`` (or the given reference)."""
+    nyquist = cfg.rig.sample_rate_Hz / 2
+    if not 0 < freq < nyquist:
+        raise InputError(f"--freq {freq:g}: must be > 0 and below the Nyquist frequency "
+                         f"{nyquist:g} Hz of the {cfg.rig.sample_rate_Hz:g} Hz rig")
+    act = actuator or Actuator(cfg)
+    o = cfg.ocp
+    if reference is None:
+        amp = o.reference.amplitude_m if amplitude is None else amplitude
+        per = o.reference.periods if periods is None else periods
+        if not amp > 0:
+            raise InputError(f"--amplitude {amp * 1e6:g} um: must be > 0")
+        if not per > 0:
+            raise InputError(f"--periods {per:g}: must be > 0")
+        reference = sine_reference(freq, amp, per, act.dt)
+    if reference.size < 3:
+        raise InputError("the horizon must span at least 2 samples")
+    rating = cfg.coil.current_rating_A_rms
+    return TrackingProblem(
+        actuator=act, prepared=prepare(act), reference=np.asarray(reference, float),
+        frequency_Hz=freq, Q=o.weights.Q_per_m2_s, R=o.weights.R_per_V2_s,
+        P=o.weights.P_per_m2, u_max=cfg.rig.dac.range_V,
+        current_peak=o.current_peak_A or math.sqrt(2) * rating,
+        current_rms=rating if o.rms_current_bound else None)
+
+
+def percent_rms_error(y: np.ndarray, r: np.ndarray) -> float:
+    """Eq. (35) with the square root: 100 sqrt(mean(e^2)) / (max y - min y)."""
+    e = np.asarray(y) - np.asarray(r)
+    return float(100 * np.sqrt(np.mean(e**2)) / np.ptp(y))
