@@ -224,7 +224,7 @@ def main():
 
     # --- A: best low-frequency fit ---
     xA = fit_lf([0.99, 0.5, 0.5, 0.0])
-    dA = print_set("A: best 0-1 kHz fit with exact static compliance (no peak constraint)", xA)
+    print_set("A: best 0-1 kHz fit with exact static compliance (no peak constraint)", xA)
 
     # --- B: Pareto sweep: how close to 4 kHz can a (discernible) peak be, at what cost ---
     starts = [[1.0, 0.0, 0.2, 0.0], [1.0, 0.2, 0.0, 0.0], [1.0, 0.1, 0.1, 0.0],

@@ -16,12 +16,11 @@ BRANCH_POINTS = (0.0, 0.46875, -0.46875, 4.0, -4.0)  # Cody's intervals, mirrore
 
 
 # --- helpers --------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def lerfcx():
-    """Vectorized numeric evaluation z -> (log erfcx(z), d/dz log erfcx(z))."""
+def value_and_slope(fn):
+    """Vectorized numeric evaluation of a CasADi scalar map: z -> (fn(z), fn'(z))."""
     z = ca.SX.sym("z")
-    expr = log_erfcx(z)
-    f = ca.Function("log_erfcx", [z], [expr, ca.jacobian(expr, z)])
+    expr = fn(z)
+    f = ca.Function(fn.__name__, [z], [expr, ca.jacobian(expr, z)])
 
     def evaluate(zs):
         zs = np.atleast_1d(np.asarray(zs, float))
@@ -32,17 +31,13 @@ def lerfcx():
 
 
 @pytest.fixture(scope="module")
+def lerfcx():
+    return value_and_slope(log_erfcx)
+
+
+@pytest.fixture(scope="module")
 def sig():
-    r = ca.SX.sym("r")
-    expr = sigmoid(r)
-    f = ca.Function("sigmoid", [r], [expr, ca.jacobian(expr, r)])
-
-    def evaluate(rs):
-        rs = np.atleast_1d(np.asarray(rs, float))
-        value, slope = f.map(rs.size)(rs.reshape(1, -1))
-        return np.array(value).ravel(), np.array(slope).ravel()
-
-    return evaluate
+    return value_and_slope(sigmoid)
 
 
 def reference_log_erfcx(z):

@@ -25,7 +25,7 @@ from ..config.schema import ActuatorConfig
 from . import chain
 from .coil import CoilModel
 from .material import build_hem
-from .structure import StateSpace, foh_discretize, magnetostrictive_force, structure_state_space
+from .structure import foh_discretize, magnetostrictive_force, structure_state_space
 
 OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas")
 
@@ -122,8 +122,7 @@ class Actuator:
         if self.quantize:
             v_y, v_i = chain.quantize(v_y, rig.adc), chain.quantize(v_i, rig.adc)
         out = ca.vertcat(u_held, v_sum / self.substeps, i, self.coil.field(i), M,
-                         ca.mtimes(ca.DM(self.C_y), z),
-                         chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig))
+                         self.displacement(s), chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig))
         return s, out
 
     def _substep(self, s, u_held):
@@ -188,7 +187,7 @@ class Actuator:
 
     def outputs_at(self, s: np.ndarray) -> dict:
         """Noise-free outputs of a state (the sample-0 row of a run)."""
-        L, rig = self.layout, self.cfg.rig
+        L = self.layout
         y = float((self.C_y @ s[L.z]).item())
         return {"V_dac": 0.0, "V_amp": float(s[L.v_amp]), "i": float(s[L.i]),
                 "H": float(self.coil.field(s[L.i])), "M": float(s[L.M]), "y": y,
