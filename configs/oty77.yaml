@@ -13,7 +13,7 @@ material:
   thermal_average: true
   coercive: {type: lognormal, median_A_per_m: 4.0e3, sigma: 0.6}
   interaction: {type: normal, mean_A_per_m: 0.0, std_A_per_m: 30.0e3}
-  grid: {n_coercive: 8, n_interaction: 32}
+  grid: {n_coercive: 8, n_interaction: 32, field_window_A_per_m: [5.0e3, 75.0e3]}
 
 geometry:
   length_m: 0.1                 # Section 2: rod 100 mm

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 from .config.loader import ConfigError
+from .plant.actuator import ModelRangeError
 
 
 class InputError(ValueError):
     """A bad argument or data file; the message names it and what is allowed."""
 
 
-USER_ERRORS = (ConfigError, InputError)
+USER_ERRORS = (ConfigError, InputError, ModelRangeError)

@@ -87,3 +87,7 @@ def test_extends_cycle_is_reported(tmp_path):
 
 def test_variant_helper_validates():
     assert variant(numerics={"substeps": 4}).numerics.substeps == 4
+
+
+def test_field_window_must_be_ordered():
+    assert "low < high" in bad(material={"grid": {"field_window_A_per_m": [7e4, 5e3]}})

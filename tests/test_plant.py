@@ -134,3 +134,27 @@ def test_rod_plant_simulates(default_cfg):
     act = Actuator(cfg)
     res = act.simulate(0.5 * np.sin(2 * np.pi * 200 * act.dt * np.arange(200)))
     assert np.all(np.isfinite(res["y"])) and 5e-6 < np.ptp(res["y"]) < 2e-4
+
+
+def test_field_window_freezes_kernels_without_changing_results():
+    runs = {}
+    for name, window in (("all", None), ("window", [5e3, 75e3])):
+        cfg = variant(material={"grid": {"field_window_A_per_m": window}},
+                      protocol={"magnetization": {"frequency_Hz": 20.0, "amplitude_V": 1.0,
+                                                  "cycles": 0.5}})
+        act = Actuator(cfg)
+        from hysteresis_ocp.plant.protocol import run_drive
+        runs[name] = (act.hem.n, run_drive(act, 0.8 * np.sin(2 * np.pi * 300 * act.dt
+                                                             * np.arange(300))))
+    assert runs["window"][0] < runs["all"][0] / 2         # 85 of 256 kernels stay states
+    y_all, y_win = runs["all"][1]["y"], runs["window"][1]["y"]
+    assert np.max(np.abs(y_all - y_win)) <= 1e-9 * np.ptp(y_all)
+
+
+def test_leaving_the_field_window_is_an_error():
+    from hysteresis_ocp.plant.actuator import ModelRangeError
+    cfg = variant(material={"grid": {"field_window_A_per_m": [30e3, 50e3]}},
+                  protocol={"magnetization": None})
+    act = Actuator(cfg)
+    with pytest.raises(ModelRangeError, match=r"field_window_A_per_m \[3e\+04, 5e\+04\]"):
+        act.simulate(np.full(50, 1.0))

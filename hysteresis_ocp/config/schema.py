@@ -56,6 +56,19 @@ Density = Annotated[Union[LogNormalDensity, NormalDensity, TabulatedDensity],
 class Grid(Section):
     n_coercive: int = Field(ge=1, le=400, description="quadrature points in Hc")
     n_interaction: int = Field(ge=1, le=400, description="quadrature points in HI")
+    field_window_A_per_m: Optional[Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
+        None, description="[low, high] applied field (bias included) the actuator stays in; "
+        "kernels that cannot switch there are frozen out of the state. A run that leaves "
+        "the window is an error. null: every kernel is a state")
+    window_margin_widths: Pos = Field(6.0, description="kernels within this many switching "
+                                      "widths of the window stay states")
+
+    @model_validator(mode="after")
+    def _window(self):
+        w = self.field_window_A_per_m
+        if w is not None and not w[0] < w[1]:
+            raise ValueError("field_window_A_per_m must be [low, high] with low < high")
+        return self
 
 
 class Material(Section):

@@ -49,6 +49,35 @@ class HEM:
         self.HI = ca.kron(ones_c, _column(hi))
         self.weights = np.outer(wc, wi).ravel()
         self.n = n_coercive * n_interaction
+        # kernels removed by restrict(): M gets frozen_weight H / eta + frozen_offset
+        self.frozen_weight, self.frozen_offset = 0.0, 0.0
+
+    def restrict(self, x, H_lo: float, H_hi: float, margin: float) -> "HEM":
+        """The model reduced to the kernels that can switch while H stays in [H_lo, H_hi].
+
+        A kernel switches up at H = Hc - HI and down at H = -Hc - HI; one with neither
+        within ``margin`` of the window keeps its fraction from ``x`` (numeric grids only).
+        Its magnetization is then w ((H + HI)/eta + M_R (2 x - 1)) exactly up to terms of
+        order exp(-(a margin)^2) (likelihoods and thermal corrections), and is folded into
+        two numbers. The reduced model's state holds only the remaining kernels."""
+        Hc, HI, x = (np.array(v, float).ravel() for v in (self.Hc, self.HI, x))
+        up, down = Hc - HI, -Hc - HI
+        near = lambda h: (h > H_lo - margin) & (h < H_hi + margin)  # noqa: E731
+        keep = near(up) | near(down)
+        frozen = ~keep
+        w, eta, M_R = self.weights, self.kernel.eta, self.kernel.M_R
+        out = object.__new__(HEM)
+        out.kernel = self.kernel
+        out.Hc, out.HI, out.weights = ca.DM(Hc[keep]), ca.DM(HI[keep]), w[keep]
+        out.n = int(keep.sum())
+        out.frozen_weight = self.frozen_weight + float(w[frozen].sum())
+        out.frozen_offset = self.frozen_offset + float(
+            np.sum(w[frozen] * (HI[frozen] / eta + M_R * (2 * x[frozen] - 1))))
+        out.kept = keep
+        return out
+
+    def _frozen(self, H):
+        return self.frozen_weight * H / self.kernel.eta + self.frozen_offset
 
     # --- expressions (one source for simulator, optimizer and fit) -------------------
     def step(self, x, H, dt):
@@ -58,7 +87,7 @@ class HEM:
     def magnetization(self, x, H):
         """Macroscopic magnetization at field H with fractions x."""
         M_local = local_magnetization(x, H + self.HI, self.Hc, self.kernel)
-        return ca.dot(ca.DM(self.weights), M_local)
+        return ca.dot(ca.DM(self.weights), M_local) + self._frozen(H)
 
     @cached_property
     def kernel_function(self) -> ca.Function:
@@ -81,7 +110,8 @@ class HEM:
         xs, Ms, dMs = f(ca.reshape(x, 1, n), ca.repmat(H, 1, n), ca.DM(self.HI).T,
                         ca.DM(self.Hc).T, ca.repmat(dt, 1, n))
         w = ca.DM(self.weights)
-        return ca.reshape(xs, n, 1), ca.mtimes(Ms, w), ca.mtimes(dMs, w)
+        return (ca.reshape(xs, n, 1), ca.mtimes(Ms, w) + self._frozen(H),
+                ca.mtimes(dMs, w) + self.frozen_weight / self.kernel.eta)
 
     # --- numeric helpers ---------------------------------------------------------------
     def relaxed_state(self, H: float, x=None, hold_s: float = 1.0) -> np.ndarray:

@@ -30,6 +30,10 @@ from .structure import foh_discretize, magnetostrictive_force, structure_state_s
 OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas")
 
 
+class ModelRangeError(ValueError):
+    """A run left the range in which the (reduced) model is valid."""
+
+
 @dataclass
 class Layout:
     """Index ranges of the plant state vector."""
@@ -79,7 +83,7 @@ class Actuator:
         self.dt = 1.0 / cfg.rig.sample_rate_Hz
         self.substeps = cfg.numerics.substeps
         self.h = self.dt / self.substeps          # plant integration step, s
-        self.hem = build_hem(cfg.material)
+        self.hem, self.x0 = self._hem_and_initial_fractions(cfg)
         self.coil = CoilModel(cfg, self.hem)
         self.structure = structure_state_space(cfg)
         self.sensor = chain.sensor_state_space(cfg.rig)
@@ -93,11 +97,24 @@ class Actuator:
         self.C_v = self.mech.C
 
     # --- state ---------------------------------------------------------------------------
+    @staticmethod
+    def _hem_and_initial_fractions(cfg: ActuatorConfig):
+        """The HEM (restricted to the field window, if the config has one) and the
+        fractions of its kernels at rest in the bias field per ``initial_state``."""
+        hem = build_hem(cfg.material)
+        start = {"virgin": 0.5, "positive": 1.0, "negative": 0.0}[cfg.initial_state]
+        x = hem.relaxed_state(cfg.coil.bias_field_A_per_m, start * np.ones(hem.n))
+        grid = cfg.material.grid
+        if grid.field_window_A_per_m is None:
+            return hem, x
+        margin = grid.window_margin_widths / hem.kernel.a
+        small = hem.restrict(x, *grid.field_window_A_per_m, margin)
+        return small, x[small.kept]
+
     def initial_state(self) -> np.ndarray:
         """Rod at rest in the bias field, zero current, fractions per ``initial_state``."""
         H = self.coil.H_bias
-        start = {"virgin": 0.5, "positive": 1.0, "negative": 0.0}[self.cfg.initial_state]
-        x = self.hem.relaxed_state(H, start * np.ones(self.hem.n))
+        x = self.x0
         M = float(self.hem.magnetization_function(x, H))
         F = float(magnetostrictive_force(M, self.cfg))
         z = -np.linalg.solve(self.mech.A, self.mech.B).ravel() * F
@@ -185,6 +202,14 @@ class Actuator:
         rng = np.random.default_rng(nz.seed)
         return rng.standard_normal((2, n)) * np.array([[nz.displacement_V_rms], [nz.current_V_rms]])
 
+    def _check_window(self, H: np.ndarray) -> None:
+        window = self.cfg.material.grid.field_window_A_per_m
+        if window is not None and (H.min() < window[0] or H.max() > window[1]):
+            raise ModelRangeError(
+                f"{self.cfg.name}: the field reached {H.min():.4g}..{H.max():.4g} A/m, outside "
+                f"material.grid.field_window_A_per_m [{window[0]:.4g}, {window[1]:.4g}] in "
+                "which kernels may switch; widen the window (or set it to null)")
+
     def outputs_at(self, s: np.ndarray) -> dict:
         """Noise-free outputs of a state (the sample-0 row of a run)."""
         L = self.layout
@@ -214,6 +239,7 @@ class Actuator:
                 states.append(np.array(S))
         Y = np.hstack(cols)
         sig = {k: Y[j] for j, k in enumerate(OUTPUTS)}
+        self._check_window(sig["H"])
         sig["V_dac"] = np.append(sig["V_dac"][1:], np.nan)   # held over the following interval
         return SimulationResult(self.dt * np.arange(u.size + 1), sig, s,
                                 np.hstack(states) if keep_states else None)
