@@ -91,3 +91,15 @@ def test_variant_helper_validates():
 
 def test_field_window_must_be_ordered():
     assert "low < high" in bad(material={"grid": {"field_window_A_per_m": [7e4, 5e3]}})
+
+
+def test_yaml_numbers_and_lookalikes(tmp_path):
+    from hysteresis_ocp.config.loader import read_yaml
+    f = tmp_path / "n.yaml"
+    f.write_text("a: 1e-4\nb: 190e3\nc: 2.5E+3\nd: .5\ne: 16\nf: +\ng: '.'\nh: 1.0\ni: .inf\n")
+    d = read_yaml(f)
+    assert d["a"] == 1e-4 and d["b"] == 190e3 and d["c"] == 2500.0 and d["d"] == 0.5
+    assert d["e"] == 16 and isinstance(d["e"], int) and d["h"] == 1.0 and d["i"] == float("inf")
+    assert d["f"] == "+" and d["g"] == "."
+    msg = bad(material={"tau_s": "+"})
+    assert msg.startswith("c.yaml: material.tau_s:") and "number" in msg

@@ -21,8 +21,8 @@ class _Loader(yaml.SafeLoader):
     """SafeLoader that reads 1e-4 and 190e3 as floats (PyYAML's YAML 1.1 would not)."""
 
 
-_FLOAT = re.compile(r"^[-+]?(?:\d[\d_]*)?(?:\.\d*)?(?:[eE][-+]?\d+)?$|^[-+]?\.(?:inf|Inf|INF)$"
-                    r"|^\.(?:nan|NaN|NAN)$")
+# at least one digit, optional fraction and exponent: 1e-4, 190e3, 2.5E+3, .5, 5.
+_FLOAT = re.compile(r"^[-+]?(?=\.?\d)\d*(?:\.\d*)?(?:[eE][-+]?\d+)?$")
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 _INT = re.compile(r"^[-+]?\d+$")
@@ -30,9 +30,9 @@ _INT = re.compile(r"^[-+]?\d+$")
 
 def _construct_number(loader, node):
     text = loader.construct_scalar(node)
-    if _INT.match(text):
-        return int(text)
-    return float(text.replace("_", ""))
+    if not _FLOAT.match(text):          # YAML 1.1 forms: 1_000.5, .inf, .nan, 1:30
+        return yaml.SafeLoader.construct_yaml_float(loader, node)
+    return int(text) if _INT.match(text) else float(text)
 
 
 _Loader.add_constructor("tag:yaml.org,2002:float", _construct_number)

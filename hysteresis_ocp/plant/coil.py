@@ -53,7 +53,8 @@ class CoilModel:
         return self.flux_gain * self.n * (1 + 1 / self.hem.kernel.eta)
 
     def flux_residual(self, lam_k, i_k, v_mean, dt, H_new, M_new):
-        """Flux balance over one sample, in field units (A/m): zero on the true solution."""
+        """Flux balance over one step of length dt, in field units (A/m): zero on the
+        true solution."""
         i_new = self.current(H_new)
         return (self.flux(H_new, M_new) - lam_k - dt * v_mean
                 + 0.5 * dt * self.R * (i_k + i_new)) / self.flux_gain
