@@ -106,3 +106,18 @@ def test_csv_input_round_trip(quick_config, tmp_path):
     assert proc.returncode == 0, proc.stderr
     rows = list(csv.DictReader(open(tmp_path / "o" / "simulate.csv")))
     assert float(rows[3]["V_dac_V"]) == pytest.approx(0.6, abs=1e-3)   # DAC LSB 0.3 mV
+
+
+def test_failed_forced_run_keeps_the_old_results(quick_config, tmp_path):
+    out = tmp_path / "run"
+    assert hocp("simulate", "--plant", str(quick_config), "--freq", "500", "--periods", "1",
+                "--out", str(out), "--quiet").returncode == 0
+    before = (out / "simulate.csv").read_bytes()
+    narrow = tmp_path / "narrow.yaml"
+    narrow.write_text(f"extends: {quick_config}\n"
+                      "material: {grid: {field_window_A_per_m: [35.0e3, 45.0e3]}}\n")
+    failed = hocp("simulate", "--plant", str(narrow), "--freq", "500", "--amplitude", "3",
+                  "--out", str(out), "--force")
+    assert_clean_error(failed, "field_window_A_per_m", "widen")
+    assert (out / "simulate.csv").read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []

@@ -51,34 +51,35 @@ def run(args) -> int:
         n = int(round(args.periods / args.freq / dt))
         u = args.offset + args.amplitude * np.sin(2 * np.pi * args.freq * dt * np.arange(n))
         label, default_out = f"{args.freq:g} Hz, {args.amplitude:g} V", f"results/simulate-{args.freq:g}Hz"
-    out = io.prepare_output_dir(args.out or default_out, args.force)
+    folder = io.ResultFolder(args.out or default_out, args.force)
 
     act = Actuator(plant)
     prepared = prepare(act)
     res = run_drive(act, u, prepared)
     sig = res.signals
-    io.write_csv(out / "simulate.csv", {
-        "t_s": res.t, "V_dac_V": sig["V_dac"], "V_amp_V": sig["V_amp"], "i_A": sig["i"],
-        "H_A_per_m": sig["H"], "M_A_per_m": sig["M"], "y_m": sig["y"],
-        "y_meas_m": sig["y_meas"], "i_meas_A": sig["i_meas"]})
-    summary = {
-        "plant": plant.name, "drive": label, "samples": int(u.size),
-        "sample_rate_Hz": plant.rig.sample_rate_Hz,
-        "magnetization_peak_current_A": (float(np.max(prepared.magnetization["i"]))
-                                         if prepared.magnetization else None),
-        "remnant_displacement_m": prepared.y_remnant,
-        "displacement_peak_to_peak_m": float(np.ptp(sig["y"])),
-        "current_peak_A": float(np.max(np.abs(sig["i"]))),
-        "current_rms_A": float(np.sqrt(np.mean(sig["i"] ** 2))),
-        "current_rating_A_rms": plant.coil.current_rating_A_rms,
-    }
-    io.write_json(out / "summary.json", summary)
-    plots.loops(out / "loops.png", sig["V_amp"], sig["i"], sig["y"], f"{plant.name}: {label}")
-    plots.signals(out / "signals.png", res.t, [
-        ("DAC", sig["V_dac"], "V"), ("current", sig["i"], "A"),
-        ("displacement", sig["y"] * 1e6, "µm")], f"{plant.name}: {label}")
+    with folder as out:
+        io.write_csv(out / "simulate.csv", {
+            "t_s": res.t, "V_dac_V": sig["V_dac"], "V_amp_V": sig["V_amp"], "i_A": sig["i"],
+            "H_A_per_m": sig["H"], "M_A_per_m": sig["M"], "y_m": sig["y"],
+            "y_meas_m": sig["y_meas"], "i_meas_A": sig["i_meas"]})
+        summary = {
+            "plant": plant.name, "drive": label, "samples": int(u.size),
+            "sample_rate_Hz": plant.rig.sample_rate_Hz,
+            "magnetization_peak_current_A": (float(np.max(prepared.magnetization["i"]))
+                                             if prepared.magnetization else None),
+            "remnant_displacement_m": prepared.y_remnant,
+            "displacement_peak_to_peak_m": float(np.ptp(sig["y"])),
+            "current_peak_A": float(np.max(np.abs(sig["i"]))),
+            "current_rms_A": float(np.sqrt(np.mean(sig["i"] ** 2))),
+            "current_rating_A_rms": plant.coil.current_rating_A_rms,
+        }
+        io.write_json(out / "summary.json", summary)
+        plots.loops(out / "loops.png", sig["V_amp"], sig["i"], sig["y"], f"{plant.name}: {label}")
+        plots.signals(out / "signals.png", res.t, [
+            ("DAC", sig["V_dac"], "V"), ("current", sig["i"], "A"),
+            ("displacement", sig["y"] * 1e6, "µm")], f"{plant.name}: {label}")
     if not args.quiet:
-        print(f"wrote {out}/: simulate.csv, summary.json, loops.png, signals.png "
+        print(f"wrote {folder.path}/: simulate.csv, summary.json, loops.png, signals.png "
               f"(y p-p {summary['displacement_peak_to_peak_m'] * 1e6:.1f} um, "
               f"i rms {summary['current_rms_A']:.2f} A)")
     return 0

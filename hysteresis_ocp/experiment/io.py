@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -11,18 +13,34 @@ import numpy as np
 from ..errors import InputError
 
 
-def prepare_output_dir(path: str | Path, force: bool) -> Path:
-    """Create the output folder; refuse to reuse a non-empty one unless ``force``."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise InputError(f"--out {path}: exists and is not a folder")
-    if path.exists() and any(path.iterdir()):
-        if not force:
-            raise InputError(f"--out {path}: folder already holds results; "
+class ResultFolder:
+    """An output folder that never loses or silently overwrites results.
+
+    Created before the work starts, it refuses a non-empty folder unless ``force``; the
+    files are written into a temporary sibling inside ``with folder as d:`` and replace
+    the folder only when the block completes, so a failed run leaves the old results."""
+
+    def __init__(self, path: str | Path, force: bool):
+        self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():
+            raise InputError(f"--out {self.path}: exists and is not a folder")
+        if self.path.exists() and any(self.path.iterdir()) and not force:
+            raise InputError(f"--out {self.path}: folder already holds results; "
                              "choose another --out or pass --force to replace them")
-        shutil.rmtree(path)
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+        self._tmp: Path | None = None
+
+    def __enter__(self) -> Path:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        return self._tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            return
+        if self.path.exists():
+            shutil.rmtree(self.path)
+        os.replace(self._tmp, self.path)
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
