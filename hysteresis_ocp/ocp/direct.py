@@ -1,11 +1,17 @@
 """Direct multiple shooting of the tracking problem, solved by IPOPT.
 
-Decision variables per sample k: the DAC input u[k], the plant state s[k+1] and the
-end-of-substep fields H[k, 1..m]. Constraints: s[k+1] equals the plant's substeps from
-s[k] with those fields (the simulator's own equations, ``Actuator.substep_given_field``),
-and each substep's flux-balance residual is zero: the implicit coil solve of the
-simulator becomes a constraint instead of an inner iteration. The step is one SX
-Function mapped over the horizon, so building stays fast and derivatives are exact.
+Decision variables per sample k, stacked stage by stage: v[k] = (u[k], H[k, 1..m],
+s[k+1]), the DAC input, the end-of-substep fields and the next plant state. Constraints:
+s[k+1] equals the plant's substeps from s[k] with those fields (the simulator's own
+equations, ``Actuator.substep_given_field``), and each substep's flux-balance residual is
+zero: the simulator's implicit coil solve becomes a constraint, not an inner iteration.
+
+Derivatives exploit the stage structure. One SX stage function c(s[k], v[k]) has its
+Jacobian and the Hessian of lam' c built symbolically (sparse: each moment fraction
+couples only to itself and the fields), mapped over the horizon, and assembled into the
+NLP's Jacobian and Hessian of the Lagrangian, which IPOPT receives directly. Letting
+CasADi differentiate the mapped step instead costs a dense block per stage (95x more),
+and expanding the whole horizon to SX makes building grow with its length.
 """
 from __future__ import annotations
 
@@ -64,44 +70,101 @@ class MultipleShooting:
         return {"u": u, "S": S[:, 1:], "H": Hsub.T}
 
     # --- NLP -------------------------------------------------------------------------
+    def _stage_functions(self):
+        """c(sp, v): the stage constraints in scaled variables; its Jacobian in z = (sp, v)
+        and the Hessian of lam' c in z, all SX."""
+        ns, m, sc = self.ns, self.m, ca.DM(self.s_scale)
+        sp, v = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv)
+        s_next, res, _ = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE)
+        c = ca.vertcat((v[1 + m:] * sc - s_next) / sc, res / FIELD_SCALE)
+        z, lam = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
+        stage = ca.Function("stage", [sp, v], [c])
+        jac = ca.Function("stage_jac", [sp, v], [ca.jacobian(c, z)])
+        hess = ca.Function("stage_hess", [sp, v, lam], [ca.hessian(ca.dot(lam, c), z)[0]])
+        return stage, jac, hess
+
     def _build(self):
         p, act, N, ns, m = self.problem, self.act, self.problem.N, self.ns, self.m
         g = self._guess
         self.s_scale = np.maximum(np.max(np.abs(np.hstack([g["S"], p.prepared.state[:, None]])),
                                          axis=1), 1e-12)
-        U = ca.MX.sym("U", 1, N)
-        Sn = ca.MX.sym("S", ns, N)        # scaled states s[1..N]
-        Hn = ca.MX.sym("H", m, N)         # scaled substep fields
-        sc = ca.DM(self.s_scale)
-        S = Sn * ca.repmat(sc, 1, N)
-        S_prev = ca.horzcat(ca.DM(p.prepared.state), S[:, :-1])
-        S_next, R, Y = self.step.map(N)(S_prev, U, Hn * FIELD_SCALE)
-        gaps = (S - S_next) / ca.repmat(sc, 1, N)
-        e = Y - ca.DM(p.reference[1:] + p.prepared.y_remnant).T
+        nv = self.nv = 1 + m + ns
+        nc, nz = ns + m, ns + nv
+        stage, jac, hess = self._stage_functions()
+
+        w = ca.MX.sym("w", nv * N)
+        V = ca.reshape(w, nv, N)
+        sp0 = ca.DM(p.prepared.state / self.s_scale)
+        SP = ca.horzcat(sp0, V[1 + m:, :-1])
+        S = V[1 + m:, :] * ca.repmat(ca.DM(self.s_scale), 1, N)
+        U = V[0, :]
+        C_full = np.zeros((1, ns))
+        C_full[0, act.layout.z] = act.C_y
+        C_full = ca.sparsify(ca.DM(C_full))      # structural zeros: a sparse cost Hessian
+        e = ca.mtimes(C_full, S) - ca.DM(p.reference[1:] + p.prepared.y_remnant).T
         J = 0.5 * p.dt * (p.Q * ca.sumsqr(e) + p.R * ca.sumsqr(U)) + 0.5 * p.P * e[-1] ** 2
         self.J_scale = 0.5 * p.Q * p.dt * N * max(np.max(np.abs(p.reference)), 1e-9) ** 2 or 1.0
-        cons = [ca.vec(gaps), ca.vec(R / FIELD_SCALE)]
-        lbg, ubg = [np.zeros(ns * N), np.zeros(m * N)], [np.zeros(ns * N), np.zeros(m * N)]
-        i_row = act.layout.i
+        f = J / self.J_scale
+        extra = []                               # cheap constraints, differentiated by CasADi
         if p.current_rms is not None:
-            cons.append(ca.sumsqr(S[i_row, :]) / N)
-            lbg.append([-np.inf]), ubg.append([p.current_rms ** 2])
-        self.w = ca.veccat(U, Sn, Hn)
-        self.nlp = {"x": self.w, "f": J / self.J_scale, "g": ca.vertcat(*cons)}
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        lbS = -np.inf * np.ones((ns, N))
-        ubS = np.inf * np.ones((ns, N))
-        lbS[i_row], ubS[i_row] = -p.current_peak / self.s_scale[i_row], p.current_peak / self.s_scale[i_row]
-        self.lbw = np.concatenate([-p.u_max * np.ones(N), lbS.ravel("F"), -np.inf * np.ones(m * N)])
-        self.ubw = np.concatenate([p.u_max * np.ones(N), ubS.ravel("F"), np.inf * np.ones(m * N)])
-        self.w0 = np.concatenate([g["u"], (g["S"] / self.s_scale[:, None]).ravel("F"),
-                                  (g["H"] / FIELD_SCALE).ravel("F")])
+            extra.append(ca.sumsqr(S[act.layout.i, :]) / N)
+        g_stage = ca.vec(stage.map(N)(SP, V))
+        g_extra = ca.vertcat(*extra)
+        g_all = ca.vertcat(g_stage, g_extra)
+
+        # Jacobian: stage k's rows touch s[k] (tail of v[k-1]) and v[k], a contiguous range
+        blocks = ca.horzsplit(jac.map(N)(SP, V), nz)
+        rows = [ca.horzcat(blocks[0][:, ns:], ca.MX(nc, (N - 1) * nv))]
+        for k in range(1, N):
+            start = (k - 1) * nv + 1 + m
+            rows.append(ca.horzcat(ca.MX(nc, start), blocks[k], ca.MX(nc, N * nv - start - nz)))
+        jac_g = ca.vertcat(ca.vertcat(*rows), ca.jacobian(g_extra, w))
+        self.jac_g = ca.Function("nlp_jac_g", [w, ca.MX.sym("p", 0)], [g_all, jac_g],
+                                 ["x", "p"], ["g", "jac_g_x"])
+
+        # Hessian of the Lagrangian: stage blocks overlap only with their neighbours, so
+        # even and odd stages each form one block-diagonal matrix
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_all.numel())
+        LAM = ca.reshape(lam_g[:nc * N], nc, N)
+        hb = ca.horzsplit(hess.map(N)(SP, V, LAM), nz)
+        parity = []
+        for first in (0, 1):
+            parts, size = [], 0
+            for k in range(first, N, 2):
+                start = 0 if k == 0 else (k - 1) * nv + 1 + m
+                block = hb[0][ns:, ns:] if k == 0 else hb[k]
+                parts += [ca.MX(start - size, start - size), block]
+                size = start + block.size1()
+            parts.append(ca.MX(N * nv - size, N * nv - size))
+            parity.append(ca.diagcat(*parts))
+        lagrangian_cheap = lam_f * f + ca.dot(lam_g[nc * N:], g_extra)
+        H = parity[0] + parity[1] + ca.hessian(lagrangian_cheap, w)[0]
+        self.hess_lag = ca.Function("nlp_hess_l", [w, ca.MX.sym("p", 0), lam_f, lam_g],
+                                    [ca.triu(H)], ["x", "p", "lam_f", "lam_g"],
+                                    ["triu_hess_gamma_x_x"])
+
+        self.nlp = {"x": w, "f": f, "g": g_all}
+        self.lbg = np.concatenate([np.zeros(nc * N), -np.inf * np.ones(len(extra))])
+        self.ubg = np.concatenate([np.zeros(nc * N),
+                                   [p.current_rms ** 2] if extra else np.zeros(0)])
+        lb, ub = -np.inf * np.ones((nv, N)), np.inf * np.ones((nv, N))
+        lb[0], ub[0] = -p.u_max, p.u_max
+        i_row = 1 + m + act.layout.i
+        lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
+        ub[i_row] = p.current_peak / self.s_scale[act.layout.i]
+        self.lbw, self.ubw = lb.ravel("F"), ub.ravel("F")
+        self.w0 = np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
+                             g["S"] / self.s_scale[:, None]]).ravel("F")
         ip = act.cfg.ocp.ipopt
         opts = {"ipopt.max_iter": ip.max_iter, "ipopt.tol": ip.tol,
                 "ipopt.print_level": ip.print_level, "print_time": False,
+                "jac_g": self.jac_g, "hess_lag": self.hess_lag,
+                # AMD ordering: MUMPS's automatic choice was 5x slower on these KKT systems
+                "ipopt.mumps_pivot_order": 0,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
         self.solver = ca.nlpsol("tracking", "ipopt", self.nlp, opts)
-        self._unpack = ca.Function("unpack", [self.w], [U, S, Hn * FIELD_SCALE, Y])
+        Y = ca.mtimes(C_full, S)
+        self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y])
 
     def solve(self, warm: dict | None = None) -> OCPResult:
         """Solve from the simulated initial guess, or warm from a previous result's

@@ -175,7 +175,7 @@ class Actuator:
 
     def displacement(self, s):
         """True tip displacement of a state (m)."""
-        return ca.mtimes(ca.DM(self.C_y), s[self.layout.z])
+        return ca.mtimes(ca.sparsify(ca.DM(self.C_y)), s[self.layout.z])
 
     @cached_property
     def step_function(self) -> ca.Function:

@@ -1,0 +1,28 @@
+"""The structured Jacobian and Hessian of the multiple-shooting NLP equal CasADi's own
+automatic derivatives of the same NLP, on a small hysteretic problem."""
+import casadi as ca
+import numpy as np
+
+from conftest import variant
+from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
+
+
+def test_assembled_derivatives_match_automatic_ones():
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8},
+                            "smoothing_width_A_per_m": 3000.0},
+                  protocol={"magnetization": None}, ocp={"ipopt": {"max_iter": 1}})
+    ms = MultipleShooting(tracking_problem(cfg, 1000, periods=0.5))
+    w, g = ms.nlp["x"], ms.nlp["g"]
+    lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", g.numel())
+    auto_jac = ca.Function("aj", [w], [ca.jacobian(g, w)])
+    auto_hess = ca.Function("ah", [w, lam_f, lam_g],
+                            [ca.hessian(lam_f * ms.nlp["f"] + ca.dot(lam_g, g), w)[0]])
+    rng = np.random.default_rng(1)
+    x = ms.w0 * (1 + 0.01 * rng.standard_normal(ms.w0.size))
+    lg = rng.standard_normal(g.numel())
+    J_ours = np.array(ca.densify(ms.jac_g(x, np.zeros(0))[1]))
+    J_auto = np.array(ca.densify(auto_jac(x)))
+    assert np.allclose(J_ours, J_auto, rtol=1e-9, atol=1e-12 * np.abs(J_auto).max())
+    H_ours = np.array(ca.densify(ms.hess_lag(x, np.zeros(0), 0.7, lg)))
+    H_auto = np.triu(np.array(ca.densify(auto_hess(x, 0.7, lg))))
+    assert np.allclose(H_ours, H_auto, rtol=1e-8, atol=1e-10 * np.abs(H_auto).max())
