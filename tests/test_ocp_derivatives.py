@@ -26,3 +26,16 @@ def test_assembled_derivatives_match_automatic_ones():
     H_ours = np.array(ca.densify(ms.hess_lag(x, np.zeros(0), 0.7, lg)))
     H_auto = np.triu(np.array(ca.densify(auto_hess(x, 0.7, lg))))
     assert np.allclose(H_ours, H_auto, rtol=1e-8, atol=1e-10 * np.abs(H_auto).max())
+
+
+def test_warm_start_reproduces_the_solution_in_few_iterations():
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8},
+                            "smoothing_width_A_per_m": 10000.0},
+                  protocol={"magnetization": None}, numerics={"substeps": 1})
+    first = MultipleShooting(tracking_problem(cfg, 1000, periods=1))
+    cold = first.solve()
+    again = MultipleShooting(tracking_problem(cfg, 1000, periods=1), scale_like=first)
+    warm = again.solve(warm=cold)
+    assert cold.success and warm.success
+    assert warm.iterations <= 3 < cold.iterations
+    assert np.max(np.abs(warm.u - cold.u)) <= 1e-5 * np.max(np.abs(cold.u))

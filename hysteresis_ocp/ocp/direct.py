@@ -30,8 +30,12 @@ FIELD_SCALE = 1e4        # A/m: scales fields and flux residuals for IPOPT
 class MultipleShooting:
     """Transcription of a :class:`TrackingProblem`; ``solve()`` returns an OCPResult."""
 
-    def __init__(self, problem: TrackingProblem):
+    def __init__(self, problem: TrackingProblem, scale_like: "MultipleShooting | None" = None):
+        """``scale_like``: a previous transcription of a problem of the same shape whose
+        variable scaling is reused, so that its results warm-start this one unchanged
+        (continuation in a parameter, neighbouring frequencies of a sweep)."""
         self.problem = problem
+        self._scale_like = scale_like
         t0 = time.perf_counter()
         act = problem.actuator
         self.act, self.m, self.ns = act, act.substeps, act.layout.size
@@ -86,8 +90,12 @@ class MultipleShooting:
     def _build(self):
         p, act, N, ns, m = self.problem, self.act, self.problem.N, self.ns, self.m
         g = self._guess
-        self.s_scale = np.maximum(np.max(np.abs(np.hstack([g["S"], p.prepared.state[:, None]])),
-                                         axis=1), 1e-12)
+        like = self._scale_like
+        if like is not None and like.ns == ns and like.m == m:
+            self.s_scale = like.s_scale
+        else:
+            self.s_scale = np.maximum(
+                np.max(np.abs(np.hstack([g["S"], p.prepared.state[:, None]])), axis=1), 1e-12)
         nv = self.nv = 1 + m + ns
         nc, nz = ns + m, ns + nv
         stage, jac, hess = self._stage_functions()
@@ -162,21 +170,32 @@ class MultipleShooting:
                 # AMD ordering: MUMPS's automatic choice was 5x slower on these KKT systems
                 "ipopt.mumps_pivot_order": 0,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
+        self._opts = opts
         self.solver = ca.nlpsol("tracking", "ipopt", self.nlp, opts)
         Y = ca.mtimes(C_full, S)
         self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y])
 
-    def solve(self, warm: dict | None = None) -> OCPResult:
-        """Solve from the simulated initial guess, or warm from a previous result's
-        ``warm`` (same horizon length)."""
+    def _warm_solver(self):
+        if not hasattr(self, "_warm"):
+            self._warm = ca.nlpsol("tracking_warm", "ipopt", self.nlp, {**self._opts, **WARM_OPTIONS})
+        return self._warm
+
+    def solve(self, warm: OCPResult | None = None) -> OCPResult:
+        """Solve from the simulated initial guess, or warm from a previous result of a
+        transcription with the same shape and scaling (see ``scale_like``): primal and
+        dual values, with IPOPT's warm-start options."""
         p, act = self.problem, self.act
         args = dict(x0=self.w0, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
-        if warm:
-            args.update(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"])
+        solver = self.solver
+        if warm is not None:
+            if warm.warm["x"].size != self.w0.size or warm.warm["lam_g"].size != self.lbg.size:
+                raise ValueError("warm start from a problem of another shape")
+            args.update(x0=warm.warm["x"], lam_x0=warm.warm["lam_x"], lam_g0=warm.warm["lam_g"])
+            solver = self._warm_solver()
         t0 = time.perf_counter()
-        sol = self.solver(**args)
+        sol = solver(**args)
         solve_s = time.perf_counter() - t0
-        stats = self.solver.stats()
+        stats = solver.stats()
         U, S, H, Y = (np.array(v) for v in self._unpack(sol["x"]))
         s0 = p.prepared.state
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
@@ -191,6 +210,11 @@ class MultipleShooting:
                   "lam_g": np.array(sol["lam_g"]).ravel()})
 
 
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
+                "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
+                "ipopt.mu_init": 1e-6}
+
+
 def _harmonic(y, w, t) -> complex:
     """Complex amplitude of the frequency-w component of y(t) (least squares, last period)."""
     keep = t >= t[-1] - 2 * np.pi / w
@@ -199,6 +223,6 @@ def _harmonic(y, w, t) -> complex:
     return c[0] + 1j * c[1]
 
 
-def solve(problem: TrackingProblem, warm: dict | None = None) -> OCPResult:
+def solve(problem: TrackingProblem, warm: OCPResult | None = None) -> OCPResult:
     """Build and solve a tracking problem by direct multiple shooting."""
     return MultipleShooting(problem).solve(warm)
