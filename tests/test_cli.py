@@ -121,3 +121,37 @@ def test_failed_forced_run_keeps_the_old_results(quick_config, tmp_path):
     assert_clean_error(failed, "field_window_A_per_m", "widen")
     assert (out / "simulate.csv").read_bytes() == before
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--freq", "5000"], ["--freq 5000", "Nyquist"]),
+    (["--freq", "1000", "--amplitude", "-3"], ["--amplitude -3", "> 0"]),
+    (["--freq", "1000", "--periods", "0"], ["--periods 0", "> 0"]),
+    (["--freq", "1000", "--input", "field"], ["--input field", "not implemented"]),
+    (["--freq", "1000", "--config", "nope.yaml"], ["nope.yaml", "no such config"]),
+])
+def test_solve_bad_arguments(args, fragments, tmp_path):
+    assert_clean_error(hocp("solve", *args, "--out", str(tmp_path / "o")), *fragments)
+    assert not (tmp_path / "o").exists()
+
+
+def test_solve_writes_control_files(tmp_path):
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\nname: tiny\n"
+                   "material: {grid: {n_coercive: 2, n_interaction: 8}}\n"
+                   "protocol: {magnetization: null}\nnumerics: {substeps: 1}\n"
+                   "ocp: {continuation_widths_A_per_m: [10000.0, 3000.0]}\n")
+    out = tmp_path / "solve"
+    proc = hocp("solve", "--config", str(cfg), "--freq", "1000", "--periods", "0.5",
+                "--amplitude", "10", "--out", str(out), "--quiet")
+    summary = json.loads((out / "summary.json").read_text())
+    assert (proc.returncode == 0) == summary["success"], proc.stderr
+    assert {p.name for p in out.iterdir()} == {"control.csv", "control.mat", "summary.json",
+                                                "solve.png"}
+    assert [s["width_A_per_m"] for s in summary["continuation"]] == [10000.0, 3000.0, 1000.0]
+    rows = list(csv.DictReader(open(out / "control.csv")))
+    assert len(rows) == 6 and abs(float(rows[0]["r_m"])) < 1e-12
+    assert max(abs(float(r["V_dac_V"])) for r in rows[:-1]) <= 10.0
+    import scipy.io
+    mat = scipy.io.loadmat(out / "control.mat")
+    assert mat["V_dac_V"].size == 5 and mat["Ts_s"].item() == pytest.approx(1e-4)

@@ -5,7 +5,7 @@ import argparse
 import sys
 
 from ..errors import USER_ERRORS
-from . import simulate
+from . import simulate, solve
 
 
 class _Parser(argparse.ArgumentParser):
@@ -17,6 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hocp", description="Model-based control of hysteretic smart-material "
                 "actuators: simulate the virtual rig, compute optimal open-loop inputs.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    solve.add_parser(sub)
     simulate.add_parser(sub)
     return p
 

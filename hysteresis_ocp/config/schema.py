@@ -230,6 +230,9 @@ class OCP(Section):
                                           "sqrt(2) times the coil rating")
     rms_current_bound: bool = Field(True, description="keep the current's rms over the "
                                     "horizon within the coil rating")
+    continuation_widths_A_per_m: list[Pos] = Field(
+        [10e3, 5e3, 3e3, 2e3], description="wider design-kernel switching widths solved "
+        "first, each warm-starting the next, before the config's own width")
     ipopt: Ipopt = Ipopt()
 
 

@@ -1,0 +1,98 @@
+"""``hocp solve``: the optimal open-loop DAC voltage that makes the design model track a
+sine (direct multiple shooting with IPOPT, continuation in the kernel smoothing)."""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import scipy.io
+
+from ..config import load_config
+from ..errors import InputError
+from ..experiment import io, plots
+from ..ocp.continuation import solve_with_continuation
+from .common import add_output_options, check_frequency
+
+HELP = """Optimal open-loop tracking (paper Section 4.2, eqs. 27-28) on the design config:
+the DAC voltage, held over each 10 kHz sample, that makes the predicted displacement
+track A sin(2 pi f t) after the magnetization protocol, within the DAC range, the
+current bound and the coil's rms rating. Writes control.csv (t, DAC voltage, current,
+field, predicted displacement, reference), summary.json (config, solver status,
+iterations, cost, times, percent RMS error by eq. 35 with the square root), control.mat
+and solve.png. Exits with 1 if IPOPT does not converge (summary.json says so)."""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("solve", help="optimal open-loop voltage for a sine reference",
+                       description=HELP)
+    p.add_argument("--freq", type=float, required=True, metavar="HZ",
+                   help="reference frequency, Hz (below the rig's Nyquist frequency)")
+    p.add_argument("--config", metavar="PATH", default=None,
+                   help="design config (YAML); default: the packaged oty77.yaml")
+    p.add_argument("--amplitude", type=float, default=None, metavar="UM",
+                   help="reference amplitude in micrometres (default: ocp.reference, 30)")
+    p.add_argument("--periods", type=float, default=None,
+                   help="horizon in reference periods (default: ocp.reference, 4.25)")
+    p.add_argument("--input", choices=["voltage", "field"], default=None,
+                   help="optimize the DAC voltage (default) or the field (paper's route, "
+                        "not yet available)")
+    add_output_options(p)
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    t_start = time.perf_counter()
+    cfg = load_config(args.config)
+    check_frequency(args.freq, cfg.rig.sample_rate_Hz)
+    route = args.input or cfg.ocp.input
+    if route == "field":
+        raise InputError("--input field: the field-input route with voltage reconstruction "
+                         "(32) is not implemented yet; use --input voltage")
+    if args.amplitude is not None and not args.amplitude > 0:
+        raise InputError(f"--amplitude {args.amplitude:g}: must be > 0 (micrometres)")
+    if args.periods is not None and not args.periods > 0:
+        raise InputError(f"--periods {args.periods:g}: must be > 0")
+    folder = io.ResultFolder(args.out or f"results/solve-{args.freq:g}Hz", args.force)
+    amplitude = None if args.amplitude is None else args.amplitude * 1e-6
+
+    def progress(width, r):
+        if not args.quiet:
+            print(f"  width {width:7.0f} A/m: {r.status}, {r.iterations} iterations, "
+                  f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.4f} %", flush=True)
+
+    out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress)
+    r = out.result
+    with folder as d:
+        io.write_csv(d / "control.csv", {"t_s": r.t, "V_dac_V": np.append(r.u, np.nan),
+                                          "i_A": r.i, "H_A_per_m": r.H, "y_pred_m": r.y,
+                                          "r_m": r.reference})
+        scipy.io.savemat(d / "control.mat", {"t_s": r.t, "V_dac_V": r.u, "i_A": r.i,
+                                             "H_A_per_m": r.H, "y_pred_m": r.y,
+                                             "r_m": r.reference, "Ts_s": 1 / cfg.rig.sample_rate_Hz})
+        io.write_json(d / "summary.json", {
+            "success": r.success, "status": r.status, "method": r.method,
+            "input": "voltage", "frequency_Hz": args.freq, "samples": int(r.u.size),
+            "iterations": r.iterations, "cost": r.cost,
+            "percent_rms_error_predicted": r.percent_rms_error,
+            "build_s": r.build_s, "solve_s": r.solve_s,
+            "total_s": time.perf_counter() - t_start,
+            "max_abs_V_dac_V": float(np.max(np.abs(r.u))), "max_abs_i_A": float(np.max(np.abs(r.i))),
+            "continuation": [{"width_A_per_m": w, "status": s.status, "iterations": s.iterations,
+                              "solve_s": s.solve_s, "percent_rms_error_predicted": s.percent_rms_error}
+                             for w, s in out.stages],
+            "config": cfg.model_dump()})
+        plots.signals(d / "solve.png", r.t, [
+            ("reference", r.reference * 1e6, "µm"), ("predicted", r.y * 1e6, "µm"),
+            ("error", (r.y - r.reference) * 1e6, "µm"), ("DAC", np.append(r.u, r.u[-1]), "V"),
+            ("current", r.i, "A")],
+            f"{cfg.name}: {args.freq:g} Hz, {'converged' if r.success else 'NOT CONVERGED'}")
+    if not r.success:
+        print(f"hocp solve: IPOPT did not converge ({r.status}); results in {folder.path} "
+              "are marked failed", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(f"wrote {folder.path}/: control.csv, control.mat, summary.json, solve.png "
+              f"(predicted error {r.percent_rms_error:.4f} %, {r.iterations} iterations, "
+              f"{time.perf_counter() - t_start:.1f} s)")
+    return 0
