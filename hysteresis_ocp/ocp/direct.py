@@ -46,14 +46,14 @@ class MultipleShooting:
 
     # --- model -----------------------------------------------------------------------
     def _step_function(self) -> ca.Function:
-        """(s, u, H[m]) -> (s_next, residuals[m], y_next): one sample, SX."""
+        """(s, u, H[m]) -> (s_next, residuals[m]): one sample, SX."""
         act = self.act
         s0, u, H = ca.MX.sym("s", self.ns), ca.MX.sym("u"), ca.MX.sym("H", self.m)
         s, res = s0, []
         for j in range(self.m):
             s, r = act.substep_given_field(s, u, H[j])
             res.append(r)
-        f = ca.Function("ms_step", [s0, u, H], [s, ca.vertcat(*res), act.displacement(s)])
+        f = ca.Function("ms_step", [s0, u, H], [s, ca.vertcat(*res)])
         return f.expand()
 
     def _initial_guess(self) -> dict:
@@ -79,7 +79,7 @@ class MultipleShooting:
         and the Hessian of lam' c in z, all SX."""
         ns, m, sc = self.ns, self.m, ca.DM(self.s_scale)
         sp, v = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv)
-        s_next, res, _ = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE)
+        s_next, res = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE)
         c = ca.vertcat((v[1 + m:] * sc - s_next) / sc, res / FIELD_SCALE)
         z, lam = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
         stage = ca.Function("stage", [sp, v], [c])
