@@ -82,7 +82,7 @@ def test_run_writes_results_and_never_overwrites(quick_config, tmp_path):
     proc = hocp("simulate", "--plant", str(quick_config), "--freq", "500", "--amplitude", "1",
                 "--periods", "3", "--out", str(out), "--quiet")
     assert proc.returncode == 0 and proc.stdout == "", proc.stderr
-    assert {p.name for p in out.iterdir()} == {"simulate.csv", "summary.json", "loops.png",
+    assert {p.name for p in out.iterdir()} == {".hocp-results", "simulate.csv", "summary.json", "loops.png",
                                                 "signals.png"}
     rows = list(csv.DictReader(open(out / "simulate.csv")))
     assert len(rows) == 61 and set(rows[0]) >= {"t_s", "V_dac_V", "i_A", "H_A_per_m",
@@ -146,7 +146,7 @@ def test_solve_writes_control_files(tmp_path):
                 "--amplitude", "10", "--out", str(out), "--quiet")
     summary = json.loads((out / "summary.json").read_text())
     assert (proc.returncode == 0) == summary["success"], proc.stderr
-    assert {p.name for p in out.iterdir()} == {"control.csv", "control.mat", "summary.json",
+    assert {p.name for p in out.iterdir()} == {".hocp-results", "control.csv", "control.mat", "summary.json",
                                                 "solve.png"}
     assert [s["width_A_per_m"] for s in summary["continuation"]] == [10000.0, 3000.0, 1000.0]
     rows = list(csv.DictReader(open(out / "control.csv")))
@@ -155,3 +155,17 @@ def test_solve_writes_control_files(tmp_path):
     import scipy.io
     mat = scipy.io.loadmat(out / "control.mat")
     assert mat["V_dac_V"].size == 5 and mat["Ts_s"].item() == pytest.approx(1e-4)
+
+
+def test_force_never_replaces_a_folder_hocp_did_not_write(quick_config, tmp_path):
+    precious = tmp_path / "mine"
+    precious.mkdir()
+    (precious / "notes.txt").write_text("keep me")
+    proc = hocp("simulate", "--plant", str(quick_config), "--freq", "500", "--periods", "1",
+                "--out", str(precious), "--force")
+    assert_clean_error(proc, "hocp did not write")
+    assert (precious / "notes.txt").read_text() == "keep me"
+    here = hocp("simulate", "--plant", str(quick_config), "--freq", "500", "--periods", "1",
+                "--out", ".", "--force", cwd=precious)
+    assert_clean_error(here, "working folder")
+    assert (precious / "notes.txt").read_text() == "keep me"

@@ -13,34 +13,52 @@ import numpy as np
 from ..errors import InputError
 
 
-class ResultFolder:
-    """An output folder that never loses or silently overwrites results.
+MARKER = ".hocp-results"
 
-    Created before the work starts, it refuses a non-empty folder unless ``force``; the
-    files are written into a temporary sibling inside ``with folder as d:`` and replace
-    the folder only when the block completes, so a failed run leaves the old results."""
+
+class ResultFolder:
+    """An output folder that never loses or silently overwrites anything.
+
+    Created before the work starts, it refuses a non-empty folder unless ``force``, and
+    even with ``force`` replaces only a folder that hocp wrote (it holds the marker file
+    ``.hocp-results``). The files are written into a temporary sibling inside
+    ``with folder as d:``; on success the old folder is moved aside, the new one moved in,
+    and only then the old one deleted, so a failed run leaves the old results."""
 
     def __init__(self, path: str | Path, force: bool):
         self.path = Path(path)
         if self.path.exists() and not self.path.is_dir():
             raise InputError(f"--out {self.path}: exists and is not a folder")
-        if self.path.exists() and any(self.path.iterdir()) and not force:
-            raise InputError(f"--out {self.path}: folder already holds results; "
-                             "choose another --out or pass --force to replace them")
+        here = Path.cwd().resolve()
+        if self.path.resolve() in (here, *here.parents):
+            raise InputError(f"--out {self.path}: is the working folder or one above it; "
+                             "name a folder for the results")
+        if self.path.exists() and any(self.path.iterdir()):
+            if not force:
+                raise InputError(f"--out {self.path}: folder already holds results; "
+                                 "choose another --out or pass --force to replace them")
+            if not (self.path / MARKER).exists():
+                raise InputError(f"--out {self.path}: folder holds files hocp did not write; "
+                                 "it is not replaced even with --force")
         self._tmp: Path | None = None
 
     def __enter__(self) -> Path:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        (self._tmp / MARKER).write_text("written by hocp\n")
         return self._tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
             shutil.rmtree(self._tmp, ignore_errors=True)
             return
+        old = None
         if self.path.exists():
-            shutil.rmtree(self.path)
+            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old.", dir=self.path.parent))
+            os.replace(self.path, old / "previous")
         os.replace(self._tmp, self.path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
