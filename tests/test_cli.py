@@ -64,7 +64,7 @@ def test_bad_config_file(tmp_path):
 
 
 @pytest.mark.parametrize("content, fragment", [
-    ("t_s,V_dac_V\n0,0.1\n0.0001,nan\n", "NaN"),
+    ("t_s,V_dac_V\n0,nan\n0.0001,0.1\n0.0002,0.1\n", "NaN"),
     ("t_s,V_dac_V\n0,0.1\n0.0002,0.2\n0.0003,0.1\n", "uniformly spaced"),
     ("t_s,volts\n0,0.1\n0.0001,0.2\n", "no column 'V_dac_V'"),
     ("t_s,V_dac_V\n0,0.1\n", "at least 2 samples"),
@@ -169,3 +169,36 @@ def test_force_never_replaces_a_folder_hocp_did_not_write(quick_config, tmp_path
                 "--out", ".", "--force", cwd=precious)
     assert_clean_error(here, "working folder")
     assert (precious / "notes.txt").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--freq", "100", "--periods", "inf"], ["--periods inf", "finite"]),
+    (["--freq", "4000", "--periods", "0.1"], ["--periods 0.1", "shorter than one"]),
+])
+def test_simulate_degenerate_drives(quick_config, args, fragments, tmp_path):
+    assert_clean_error(hocp("simulate", "--plant", str(quick_config), *args,
+                            "--out", str(tmp_path / "o")), *fragments)
+
+
+@pytest.mark.parametrize("extra, fragments", [
+    ("ocp: {ipopt: {options: {no_such_option: 1}}}\n", ["ocp.ipopt.options", "IPOPT"]),
+    ("material: {smoothing_width_A_per_m: null}\n", ["smoothing_width_A_per_m", "smoothed"]),
+])
+def test_solve_config_errors_are_clean(quick_config, tmp_path, extra, fragments):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(f"extends: {quick_config}\n{extra}")
+    assert_clean_error(hocp("solve", "--config", str(cfg), "--freq", "1000", "--periods", "0.5",
+                            "--out", str(tmp_path / "o")), *fragments)
+
+
+def test_simulated_csv_feeds_back_as_input(quick_config, tmp_path):
+    first = tmp_path / "first"
+    assert hocp("simulate", "--plant", str(quick_config), "--freq", "500", "--periods", "1",
+                "--out", str(first), "--quiet").returncode == 0
+    second = tmp_path / "second"
+    proc = hocp("simulate", "--plant", str(quick_config), "--input", str(first / "simulate.csv"),
+                "--out", str(second), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    a = list(csv.DictReader(open(first / "simulate.csv")))
+    b = list(csv.DictReader(open(second / "simulate.csv")))
+    assert len(a) == len(b) and all(x["y_m"] == y["y_m"] for x, y in zip(a, b))

@@ -103,3 +103,10 @@ def test_yaml_numbers_and_lookalikes(tmp_path):
     assert d["f"] == "+" and d["g"] == "."
     msg = bad(material={"tau_s": "+"})
     assert msg.startswith("c.yaml: material.tau_s:") and "number" in msg
+
+
+def test_extends_an_empty_file_is_reported(tmp_path):
+    (tmp_path / "empty.yaml").write_text("")
+    (tmp_path / "c.yaml").write_text("extends: empty.yaml\nname: x\n")
+    with pytest.raises(ConfigError, match="not a mapping"):
+        load_config(tmp_path / "c.yaml")

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from ..config import load_config
 from ..errors import InputError
@@ -35,5 +36,5 @@ def check_frequency(freq: float, sample_rate: float, option: str = "--freq") -> 
 
 
 def check_positive(value: float, option: str) -> None:
-    if not value > 0:
-        raise InputError(f"{option} {value:g}: must be > 0")
+    if not (value > 0 and math.isfinite(value)):
+        raise InputError(f"{option} {value:g}: must be > 0 and finite")

@@ -49,6 +49,9 @@ def run(args) -> int:
             raise InputError(f"--amplitude {args.amplitude:g} with --offset {args.offset:g}: "
                              f"the DAC range is +-{full:g} V")
         n = int(round(args.periods / args.freq / dt))
+        if n < 1:
+            raise InputError(f"--periods {args.periods:g}: shorter than one "
+                             f"{dt:g} s sample at {args.freq:g} Hz")
         u = args.offset + args.amplitude * np.sin(2 * np.pi * args.freq * dt * np.arange(n))
         label, default_out = f"{args.freq:g} Hz, {args.amplitude:g} V", f"results/simulate-{args.freq:g}Hz"
     folder = io.ResultFolder(args.out or default_out, args.force)

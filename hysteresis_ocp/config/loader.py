@@ -105,7 +105,10 @@ def read_config_data(path: Path, _seen=()) -> dict:
         base = resolve_config_path(base_name)
     if base.resolve() in _seen:
         raise ConfigError(f"{path}: extends: {base_name} forms a cycle")
-    return deep_merge(read_config_data(base, (*_seen, path.resolve())), data)
+    base_data = read_config_data(base, (*_seen, path.resolve()))
+    if not isinstance(base_data, dict):
+        raise ConfigError(f"{path}: extends: {base_name} is not a mapping of sections")
+    return deep_merge(base_data, data)
 
 
 def deep_merge(base: dict, over: dict) -> dict:

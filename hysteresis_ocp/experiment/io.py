@@ -106,6 +106,10 @@ def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int =
     if data.shape[1] != len(header):
         raise InputError(f"{path}: rows have {data.shape[1]} values, header has {len(header)}")
     values = data[:, header.index(column)]
+    if np.isnan(values[-1]):      # hocp's own files: the last sample holds no interval
+        data, values = data[:-1], values[:-1]
+    if data.shape[0] < min_samples:
+        raise InputError(f"{path}: needs at least {min_samples} samples")
     if not np.all(np.isfinite(data)):
         raise InputError(f"{path}: contains NaN or infinite values")
     if "t_s" in header:

@@ -67,6 +67,9 @@ class Tabulated:
         pts, vals = np.asarray(self.points, float), np.asarray(self.values, float)
         nodes, w = gauss_legendre(n, pts[0], pts[-1])
         w = w * np.interp(nodes, pts, vals)
+        if not w.sum() > 0:
+            raise ValueError(f"tabulated density is zero at all {n} quadrature nodes; "
+                             "use more nodes or a density with wider support")
         return nodes, w / w.sum()
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from ..config.loader import validate_config
+from ..config.loader import ConfigError, validate_config
 from ..config.schema import ActuatorConfig
 from .direct import MultipleShooting
 from .problem import tracking_problem
@@ -35,8 +35,9 @@ def stage_configs(cfg: ActuatorConfig) -> list[tuple[float, ActuatorConfig]]:
     then the config's own width, all with the first stage's margin in field units."""
     own = cfg.material.smoothing_width_A_per_m
     if own is None:
-        raise ValueError("the design config needs material.smoothing_width_A_per_m for "
-                         "the optimizer (the Table 1 kernel switches within 0.06 A/m)")
+        raise ConfigError(f"{cfg.name}: material.smoothing_width_A_per_m: the optimizer "
+                          "needs a smoothed design kernel (> 0 A/m; the Table 1 kernel "
+                          "switches within 0.06 A/m)")
     widths = [w for w in cfg.ocp.continuation_widths_A_per_m if w > own] + [own]
     margin = cfg.material.grid.window_margin_widths * widths[0]
     data = cfg.model_dump()

@@ -20,6 +20,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from ..config.loader import ConfigError
 from ..plant.protocol import run_drive
 from .problem import TrackingProblem, percent_rms_error
 from .result import OCPResult
@@ -171,7 +172,11 @@ class MultipleShooting:
                 "ipopt.mumps_pivot_order": 0,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
         self._opts = opts
-        self.solver = ca.nlpsol("tracking", "ipopt", self.nlp, opts)
+        try:
+            self.solver = ca.nlpsol("tracking", "ipopt", self.nlp, opts)
+        except RuntimeError as exc:
+            detail = str(exc).strip().splitlines()[-1]
+            raise ConfigError(f"ocp.ipopt.options: IPOPT refused the options ({detail})") from None
         Y = ca.mtimes(C_full, S)
         self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y])
 
@@ -199,7 +204,8 @@ class MultipleShooting:
         U, S, H, Y = (np.array(v) for v in self._unpack(sol["x"]))
         s0 = p.prepared.state
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
-        y = np.concatenate([[p.prepared.y_remnant], Y.ravel()]) - p.prepared.y_remnant
+        y0 = (act.C_y @ s0[act.layout.z]).item()
+        y = np.concatenate([[y0], Y.ravel()]) - p.prepared.y_remnant
         return OCPResult(
             t=p.t, u=U.ravel(), i=i, H=act.coil.field(i), y=y, reference=p.reference,
             status=stats["return_status"], success=bool(stats["success"]),

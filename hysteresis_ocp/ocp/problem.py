@@ -62,13 +62,14 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
     if reference is None:
         amp = o.reference.amplitude_m if amplitude is None else amplitude
         per = o.reference.periods if periods is None else periods
-        if not amp > 0:
-            raise InputError(f"--amplitude {amp * 1e6:g} um: must be > 0")
-        if not per > 0:
-            raise InputError(f"--periods {per:g}: must be > 0")
+        if not (amp > 0 and math.isfinite(amp)):
+            raise InputError(f"--amplitude {amp * 1e6:g} um: must be > 0 and finite")
+        if not (per > 0 and math.isfinite(per)):
+            raise InputError(f"--periods {per:g}: must be > 0 and finite")
         reference = sine_reference(freq, amp, per, act.dt)
     if reference.size < 3:
-        raise InputError("the horizon must span at least 2 samples")
+        raise InputError(f"--periods: the horizon must span at least 2 samples of "
+                         f"{act.dt:g} s")
     rating = cfg.coil.current_rating_A_rms
     return TrackingProblem(
         actuator=act, prepared=prepare(act), reference=np.asarray(reference, float),

@@ -128,17 +128,15 @@ class Actuator:
         """State after one sample and the sample's outputs (CasADi expressions)."""
         rig = self.cfg.rig
         u_held = chain.quantize(u, rig.dac) if self.quantize else u
-        v_sum = 0
         for _ in range(self.substeps):
-            s, v_mean = self._substep(s, u_held)
-            v_sum = v_sum + v_mean
+            s, _ = self._substep(s, u_held)
         L = self.layout
         i, M, z = s[L.i], s[L.M], s[L.z]
         v_y = ca.mtimes(ca.DM(self.C_v), z) + noise[0]
         v_i = chain.adc_from_current(i, rig) + noise[1]
         if self.quantize:
             v_y, v_i = chain.quantize(v_y, rig.adc), chain.quantize(v_i, rig.adc)
-        out = ca.vertcat(u_held, v_sum / self.substeps, i, self.coil.field(i), M,
+        out = ca.vertcat(u_held, s[L.v_amp], i, self.coil.field(i), M,
                          self.displacement(s), chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig))
         return s, out
 
@@ -195,12 +193,16 @@ class Actuator:
         return cache[n]
 
     def noise(self, n: int) -> np.ndarray:
-        """Seeded sensor noise at the ADC inputs (V), shape (2, n)."""
+        """Seeded sensor noise at the ADC inputs (V), shape (2, n): one stream per
+        actuator, continued from call to call (the protocol and the drive that follows
+        get different samples; the same sequence of calls gives the same numbers)."""
         nz = self.cfg.rig.noise
         if nz.displacement_V_rms == 0 and nz.current_V_rms == 0:
             return np.zeros((2, n))
-        rng = np.random.default_rng(nz.seed)
-        return rng.standard_normal((2, n)) * np.array([[nz.displacement_V_rms], [nz.current_V_rms]])
+        if not hasattr(self, "_rng"):
+            self._rng = np.random.default_rng(nz.seed)
+        return (self._rng.standard_normal((2, n))
+                * np.array([[nz.displacement_V_rms], [nz.current_V_rms]]))
 
     def _check_window(self, H: np.ndarray) -> None:
         window = self.cfg.material.grid.field_window_A_per_m

@@ -1,6 +1,7 @@
 """From the config's material section (SI) to the library HEM (absorbed convention)."""
 from __future__ import annotations
 
+from ..config.loader import ConfigError
 from ..config.schema import LogNormalDensity, Material, NormalDensity
 from ..hem import HEM, KernelParameters, LogNormal, Normal, Tabulated
 from .coil import MU0
@@ -31,5 +32,8 @@ def density(d):
 
 
 def build_hem(m: Material) -> HEM:
-    return HEM(kernel_parameters(m), density(m.coercive), density(m.interaction),
-               m.grid.n_coercive, m.grid.n_interaction)
+    try:
+        return HEM(kernel_parameters(m), density(m.coercive), density(m.interaction),
+                   m.grid.n_coercive, m.grid.n_interaction)
+    except ValueError as exc:
+        raise ConfigError(f"material: {exc}") from None
