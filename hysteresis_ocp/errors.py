@@ -10,3 +10,11 @@ class InputError(ValueError):
 
 
 USER_ERRORS = (ConfigError, InputError, ModelRangeError)
+
+
+def check_frequency(freq: float, sample_rate: float, option: str = "--freq") -> None:
+    """A sine frequency the rig can represent: above 0, below its Nyquist frequency."""
+    nyquist = sample_rate / 2
+    if not 0 < freq < nyquist:
+        raise InputError(f"{option} {freq:g}: must be > 0 and below the Nyquist frequency "
+                         f"{nyquist:g} Hz of the {sample_rate:g} Hz rig")

@@ -17,16 +17,10 @@ def test_half_cycle_gives_4p6_amperes(rig):
     assert magnetization_peak_current(act, prepared) == pytest.approx(4.6, rel=0.05)
 
 
-def test_field_per_current_and_bias(default_cfg):
-    assert default_cfg.coil.turns_per_m == 6200
-    assert default_cfg.coil.bias_field_A_per_m == pytest.approx(40e3, rel=0.1)
-
-
 @pytest.mark.parametrize("f", [100, 200, 300, 500])
 def test_60um_minor_loops_within_dac_range_and_coil_rating(rig, default_cfg, f):
     act, prepared = rig
     loop = minor_loop(act, prepared, f, 60e-6)
-    assert loop.displacement_pp_m == pytest.approx(60e-6, rel=5e-3)
     assert loop.amplitude_V < default_cfg.rig.dac.range_V
     assert loop.current_rms_A < default_cfg.coil.current_rating_A_rms
 

@@ -28,13 +28,6 @@ def load_design_and_plant(args):
     return design, plant
 
 
-def check_frequency(freq: float, sample_rate: float, option: str = "--freq") -> None:
-    nyquist = sample_rate / 2
-    if not (0 < freq < nyquist):
-        raise InputError(f"{option} {freq:g}: must be > 0 and below the Nyquist frequency "
-                         f"{nyquist:g} Hz of the {sample_rate:g} Hz rig")
-
-
 def check_positive(value: float, option: str) -> None:
     if not (value > 0 and math.isfinite(value)):
         raise InputError(f"{option} {value:g}: must be > 0 and finite")

@@ -5,12 +5,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, check_frequency
 from ..experiment import io, plots
 from ..plant import Actuator
 from ..plant.protocol import prepare, run_drive
-from .common import (add_config_options, add_output_options, check_frequency,
-                     check_positive, load_design_and_plant)
+from .common import add_config_options, add_output_options, check_positive, load_design_and_plant
 
 HELP = """Open-loop drive of the plant: a sine of --freq Hz and --amplitude DAC volts (or the
 samples of --input CSV), after the config's magnetization protocol. Writes simulate.csv

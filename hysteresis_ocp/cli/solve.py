@@ -9,10 +9,10 @@ import numpy as np
 import scipy.io
 
 from ..config import load_config
-from ..errors import InputError
+from ..errors import InputError, check_frequency
 from ..experiment import io, plots
 from ..ocp.continuation import solve_with_continuation
-from .common import add_output_options, check_frequency
+from .common import add_output_options
 
 HELP = """Optimal open-loop tracking (paper Section 4.2, eqs. 27-28) on the design config:
 the DAC voltage, held over each 10 kHz sample, that makes the predicted displacement

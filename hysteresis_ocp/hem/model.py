@@ -12,7 +12,7 @@ Library use, independent of any actuator::
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import casadi as ca
@@ -65,14 +65,16 @@ class HEM:
         near = lambda h: (h > H_lo - margin) & (h < H_hi + margin)  # noqa: E731
         keep = near(up) | near(down)
         frozen = ~keep
-        w, eta, M_R = self.weights, self.kernel.eta, self.kernel.M_R
+        w = self.weights
         out = object.__new__(HEM)
         out.kernel = self.kernel
         out.Hc, out.HI, out.weights = ca.DM(Hc[keep]), ca.DM(HI[keep]), w[keep]
         out.n = int(keep.sum())
+        # frozen kernels: the magnetization without thermal terms, M(H) = M(0) + H / eta
+        plain = replace(self.kernel, thermal_average=False)
+        at_zero = local_magnetization(ca.DM(x[frozen]), ca.DM(HI[frozen]), ca.DM(Hc[frozen]), plain)
         out.frozen_weight = self.frozen_weight + float(w[frozen].sum())
-        out.frozen_offset = self.frozen_offset + float(
-            np.sum(w[frozen] * (HI[frozen] / eta + M_R * (2 * x[frozen] - 1))))
+        out.frozen_offset = self.frozen_offset + float(ca.dot(ca.DM(w[frozen]), at_zero))
         out.kept = keep
         return out
 

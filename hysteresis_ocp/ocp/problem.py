@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config.schema import ActuatorConfig
-from ..errors import InputError
+from ..errors import InputError, check_frequency
 from ..plant import Actuator
 from ..plant.protocol import PreparedRig, prepare
 
@@ -53,10 +53,7 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
                      periods: float | None = None, actuator: Actuator | None = None,
                      reference: np.ndarray | None = None) -> TrackingProblem:
     """The config's tracking problem for a sine of ``freq`` (or the given reference)."""
-    nyquist = cfg.rig.sample_rate_Hz / 2
-    if not 0 < freq < nyquist:
-        raise InputError(f"--freq {freq:g}: must be > 0 and below the Nyquist frequency "
-                         f"{nyquist:g} Hz of the {cfg.rig.sample_rate_Hz:g} Hz rig")
+    check_frequency(freq, cfg.rig.sample_rate_Hz)
     act = actuator or Actuator(cfg)
     o = cfg.ocp
     if reference is None:

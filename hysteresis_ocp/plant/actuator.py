@@ -166,7 +166,7 @@ class Actuator:
         L, h = self.layout, self.h
         i, lam, M, z = s[L.i], s[L.lam], s[L.M], s[L.z]
         i_new = self.coil.current(H_new)
-        lam_new = lam + h * v_mean - 0.5 * h * self.coil.R * (i + i_new)
+        lam_new = self.coil.flux_after(lam, i, v_mean, h, i_new)
         F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
         z_new = ca.mtimes(ca.DM(self.Phi), z) + ca.DM(self.G0) * F + ca.DM(self.G1) * F_new
         return ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new)

@@ -52,12 +52,16 @@ class CoilModel:
         """N^2 A mu0 (1 + chi)/l with chi = 1/eta: the coil inductance without switching, H."""
         return self.flux_gain * self.n * (1 + 1 / self.hem.kernel.eta)
 
+    def flux_after(self, lam_k, i_k, v_mean, dt, i_new):
+        """Flux linkage after a step of length dt by (17), d lambda/dt = V - R i, with the
+        step's mean voltage and the trapezoidal rule for the resistive drop."""
+        return lam_k + dt * v_mean - 0.5 * dt * self.R * (i_k + i_new)
+
     def flux_residual(self, lam_k, i_k, v_mean, dt, H_new, M_new):
-        """Flux balance over one step of length dt, in field units (A/m): zero on the
+        """Constitutive flux minus the flux balance's, in field units (A/m): zero on the
         true solution."""
-        i_new = self.current(H_new)
-        return (self.flux(H_new, M_new) - lam_k - dt * v_mean
-                + 0.5 * dt * self.R * (i_k + i_new)) / self.flux_gain
+        lam_new = self.flux_after(lam_k, i_k, v_mean, dt, self.current(H_new))
+        return (self.flux(H_new, M_new) - lam_new) / self.flux_gain
 
     def solve_field(self, lam_k, i_k, M_k, v_mean, dt, x_k, update, iterations: int):
         """End-of-step field H', and the HEM state x' and magnetization M' it implies.
