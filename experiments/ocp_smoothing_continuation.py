@@ -32,7 +32,7 @@ def main():
     margin = base["material"]["grid"].get("window_margin_widths", 6.0) * widths[0]
     prev, result = None, None
     print(f"{'width A/m':>10s} {'states':>6s} {'status':>28s} {'iter':>5s} {'solve s':>8s} "
-          f"{'error %':>8s}")
+          f"{'error %':>8s} {'hess ms/call':>12s} {'jac ms/call':>11s}")
     for w in widths:
         cfg = validate_config(deep_merge(base, {
             "material": {"smoothing_width_A_per_m": w, "grid": {"window_margin_widths": margin / w}},
@@ -40,8 +40,12 @@ def main():
         ms = MultipleShooting(tracking_problem(cfg, args.freq, periods=args.periods),
                               scale_like=prev)
         result = ms.solve(warm=result)
+        st = result.stats
+        per = {k: 1e3 * st[f"t_wall_nlp_{k}"] / max(1, st[f"n_call_nlp_{k}"])
+               for k in ("hess_l", "jac_g")}
         print(f"{w:10.0f} {ms.ns:6d} {result.status:>28s} {result.iterations:5d} "
-              f"{result.solve_s:8.1f} {result.percent_rms_error:8.4f}")
+              f"{result.solve_s:8.1f} {result.percent_rms_error:8.4f} {per['hess_l']:12.1f} "
+              f"{per['jac_g']:11.1f}")
         prev = ms   # an unconverged stage still starts the next one; its status is shown
     print(f"max |u| {np.max(np.abs(result.u)):.2f} V" if result is not None else "")
 

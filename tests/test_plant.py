@@ -50,6 +50,7 @@ def test_linear_limit_matches_analytic_transfer_function(linear_cfg, f):
     act = Actuator(linear_cfg, quantize=False)
     G = steady_response(act, None, f, 0.1)
     ref = analytic_zoh_response(linear_cfg, f)
+    print(f"\nlinear limit, {f} Hz, {act.substeps} substeps: |G/G_ref - 1| = {abs(G / ref - 1):.2e}")
     assert abs(G / ref - 1) <= 0.01          # measured: 0.37 % at 1 kHz, 2 substeps
 
 
@@ -60,6 +61,7 @@ def test_linear_limit_error_falls_at_second_order_with_substeps(linear_cfg):
                       numerics={"substeps": m})
         G = steady_response(Actuator(cfg, quantize=False), None, 1000, 0.1)
         errs.append(abs(G / analytic_zoh_response(cfg, 1000) - 1))
+    print(f"\nlinear limit at 1 kHz, substeps 1, 2, 4: {[f'{e:.2e}' for e in errs]}")
     order = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(order > 1.4), (errs, order)  # measured 1.1e-2, 3.8e-3, 1.1e-3: 1.6, 1.7
 
@@ -100,6 +102,8 @@ def test_hysteretic_plant_converges_under_substep_refinement():
         return act.simulate(u)["y"]
     ref = run(16)
     errs = [np.max(np.abs(run(m) - ref)) for m in (1, 2, 4)]
+    print(f"\nhysteretic plant, 500 Hz, substeps 1, 2, 4 against 16: "
+          f"{[f'{e:.2e} m' for e in errs]} on {np.ptp(ref):.2e} m peak to peak")
     assert errs[0] / errs[1] > 1.6 and errs[1] / errs[2] > 1.6
     assert errs[0] < 0.01 * np.ptp(ref)
 
