@@ -15,15 +15,16 @@ from ..config.schema import Converter, Filter, Rig
 from .structure import StateSpace
 
 
+def lsb(conv: Converter) -> float:
+    """Least significant bit of a converter, V."""
+    return 2 * conv.range_V / 2**conv.bits
+
+
 def quantize(v, conv: Converter):
     """Saturate to +-range_V and round to the converter's least significant bit (V)."""
-    lsb = 2 * conv.range_V / 2**conv.bits
-    v = ca.fmin(ca.fmax(v, -conv.range_V), conv.range_V - lsb)
-    return lsb * ca.floor(v / lsb + 0.5)
-
-
-def lsb(conv: Converter) -> float:
-    return 2 * conv.range_V / 2**conv.bits
+    step = lsb(conv)
+    v = ca.fmin(ca.fmax(v, -conv.range_V), conv.range_V - step)
+    return step * ca.floor(v / step + 0.5)
 
 
 def amplifier_step(v_out, u, amp: Filter, dt: float):
