@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 
 from hysteresis_ocp.config import load_config
-from hysteresis_ocp.experiment.facts import check_facts, sine_drive
+from hysteresis_ocp.experiment.facts import check_facts, drive_for
 from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.protocol import prepare
 
@@ -27,13 +27,7 @@ TARGET_PP_M, CURRENT_PP_A = 60e-6, 4.6
 
 def calibrated_a1(cfg) -> float:
     act = Actuator(cfg)
-    prepared = prepare(act)
-    a, loop = 0.5, sine_drive(act, prepared, 100, 0.5)
-    for _ in range(12):   # amplitude giving 4.6 A peak to peak (secant)
-        if abs(loop.current_pp_A / CURRENT_PP_A - 1) < 1e-3:
-            break
-        a_new = a * CURRENT_PP_A / loop.current_pp_A
-        a, loop = a_new, sine_drive(act, prepared, 100, a_new)
+    loop = drive_for(act, prepare(act), 100, "current_pp_A", CURRENT_PP_A, rel_tol=1e-3)
     return cfg.force.a1_N_per_A_m * TARGET_PP_M / loop.displacement_pp_m
 
 

@@ -2,10 +2,11 @@
 
 CasADi offers ``erf`` but no ``erfc`` or ``erfcx``; the HEM switching likelihoods need
 ``1/erfcx(z)`` over a range where ``erfc`` underflows (z of order 1e5) and where
-``exp(z**2)`` overflows. :func:`log_erfcx` is written so that it does neither: for
-z >= 0 it uses W. J. Cody's rational Chebyshev approximations (Math. Comp. 23, 1969;
-the netlib CALERF coefficients, relative error about 1e-15 against scipy), for z < 0 the
-reflection ``erfcx(z) = 2 exp(z^2) - erfcx(-z)`` in logarithmic form.
+``exp(z**2)`` overflows. :func:`erfcx_parts` (and :func:`log_erfcx` built on it) does
+neither: for z >= 0 it uses W. J. Cody's rational Chebyshev approximations (Math. Comp.
+23, 1969; the netlib CALERF coefficients, relative error about 1e-15 against scipy), for
+z < 0 the reflection ``erfcx(z) = 2 exp(z^2) - erfcx(-z)`` with the exp(-z^2) factor
+kept apart.
 
 Every branch is evaluated on an argument clamped into its own interval, so no branch
 produces inf or nan anywhere and derivatives stay finite (CasADi's ``if_else`` evaluates

@@ -46,18 +46,26 @@ def sine_drive(act: Actuator, prepared: PreparedRig, freq: float, amplitude: flo
 
 def minor_loop(act: Actuator, prepared: PreparedRig, freq: float, target_pp_m: float = 60e-6,
                rel_tol: float = 2e-3, max_iter: int = 12) -> MinorLoop:
-    """The DAC amplitude whose steady minor loop spans target_pp_m (secant on amplitude)."""
+    """The DAC amplitude whose steady minor loop spans target_pp_m."""
+    return drive_for(act, prepared, freq, "displacement_pp_m", target_pp_m, rel_tol, max_iter)
+
+
+def drive_for(act: Actuator, prepared: PreparedRig, freq: float, quantity: str,
+              target: float, rel_tol: float = 2e-3, max_iter: int = 12) -> MinorLoop:
+    """The DAC amplitude whose steady loop has ``getattr(loop, quantity) == target``
+    (a MinorLoop field that grows with the amplitude), by secant steps on the amplitude."""
     a0, loop0 = 0.5, sine_drive(act, prepared, freq, 0.5)
-    a1 = a0 * target_pp_m / loop0.displacement_pp_m
+    a1 = a0 * target / getattr(loop0, quantity)
     loop1 = sine_drive(act, prepared, freq, a1)
     for _ in range(max_iter):
-        if abs(loop1.displacement_pp_m / target_pp_m - 1) < rel_tol:
+        value = getattr(loop1, quantity)
+        if abs(value / target - 1) < rel_tol:
             return loop1
-        slope = (loop1.displacement_pp_m - loop0.displacement_pp_m) / (a1 - a0)
+        slope = (value - getattr(loop0, quantity)) / (a1 - a0)
         a0, loop0 = a1, loop1
-        a1 = a1 + (target_pp_m - loop1.displacement_pp_m) / slope
+        a1 = a1 + (target - value) / slope
         loop1 = sine_drive(act, prepared, freq, a1)
-    raise RuntimeError(f"no amplitude found for a {target_pp_m * 1e6:.0f} um loop at {freq} Hz")
+    raise RuntimeError(f"no amplitude found for {quantity} = {target:g} at {freq} Hz")
 
 
 def check_facts(cfg: ActuatorConfig, freqs=(100, 200, 300, 500)) -> dict:

@@ -128,8 +128,9 @@ class HEM:
     def step_function(self) -> ca.Function:
         """hem_step(x, H, dt) -> (x', M'), with M' the magnetization after the step."""
         x, H, dt = ca.SX.sym("x", self.n), ca.SX.sym("H"), ca.SX.sym("dt")
-        x_new = self.step(x, H, dt)
-        return ca.Function("hem_step", [x, H, dt], [x_new, self.magnetization(x_new, H)],
+        x_new, M_local = kernel_update(x, H + self.HI, self.Hc, dt, self.kernel)
+        M_new = ca.dot(ca.DM(self.weights), M_local) + self._frozen(H)
+        return ca.Function("hem_step", [x, H, dt], [x_new, M_new],
                            ["x", "H", "dt"], ["x_next", "M"])
 
     @cached_property
