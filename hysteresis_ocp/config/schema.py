@@ -236,6 +236,20 @@ class OCP(Section):
     ipopt: Ipopt = Ipopt()
 
 
+class PI(Section):
+    """PI law (26), D(s) = K_P + K_I / s, on the measured displacement in ppm of the rod
+    length (1 ppm of the 0.1 m rod = 0.1 um). Defaults: the paper's gains (Section 4.1)."""
+
+    K_P_V_per_ppm: NonNeg = Field(2e-2, description="proportional gain, DAC volts per ppm")
+    integral_time_s: Pos = Field(30.0, description="K_P / K_I, s (the paper's 30 s)")
+
+
+class Control(Section):
+    """Feedback on the rig (Section 4): the PI controller and the perturbation loop (33)."""
+
+    pi: PI = PI()
+
+
 class ActuatorConfig(Section):
     """A complete actuator and test rig: the design model or the plant."""
 
@@ -250,6 +264,7 @@ class ActuatorConfig(Section):
     protocol: Protocol
     numerics: Numerics = Numerics()
     ocp: OCP = OCP()
+    control: Control = Control()
     initial_state: Literal["virgin", "positive", "negative"] = Field(
         "virgin", description="moment fractions before the protocol: virgin (1/2) or "
         "saturated, each then settled in the bias field")
