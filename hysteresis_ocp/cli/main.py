@@ -5,7 +5,7 @@ import argparse
 import sys
 
 from ..errors import USER_ERRORS
-from . import simulate, solve
+from . import design, simulate, solve
 
 
 class _Parser(argparse.ArgumentParser):
@@ -19,6 +19,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     solve.add_parser(sub)
     simulate.add_parser(sub)
+    design.add_design_parser(sub)
+    design.add_track_parser(sub)
     return p
 
 

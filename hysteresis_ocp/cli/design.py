@@ -1,0 +1,223 @@
+"""``hocp pi-design`` (Figures 6-8 on the virtual rig) and ``hocp track`` (a controller
+running on the rig for a sine reference)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import load_config
+from ..control import ClosedLoop, PIGains
+from ..control import design as D
+from ..control.pi import pi_frequency_response
+from ..errors import InputError, check_frequency
+from ..experiment import io
+from ..control import plots
+from ..ocp.problem import sine_reference
+from ..plant import Actuator
+from .common import add_output_options, check_positive
+
+DEFAULT_PLANT = "oty77-rig.yaml"
+
+
+def _config_options(p) -> None:
+    p.add_argument("--config", metavar="PATH", default=None,
+                   help="design config (YAML): its control.pi gains are 'the paper's'; "
+                        "default: the packaged oty77.yaml")
+    p.add_argument("--plant", metavar="PATH", default=DEFAULT_PLANT,
+                   help=f"config of the rig the controller runs on; default: {DEFAULT_PLANT} "
+                        "(the mismatched rig, not the design model)")
+
+
+def _gain_options(p) -> None:
+    p.add_argument("--kp", type=float, metavar="V_PER_PPM", default=None,
+                   help="proportional gain K_P in DAC volts per ppm of the rod length "
+                        "(default: the design config's control.pi, the paper's 2e-2)")
+    p.add_argument("--integral-time", type=float, metavar="S", default=None,
+                   help="K_P/K_I in s (default: the design config's, the paper's 30)")
+
+
+def _gains(args, design) -> PIGains:
+    pi = design.control.pi
+    kp = pi.K_P_V_per_ppm if args.kp is None else args.kp
+    ti = pi.integral_time_s if args.integral_time is None else args.integral_time
+    if not (kp >= 0 and math.isfinite(kp)):
+        raise InputError(f"--kp {kp:g}: must be >= 0 and finite")
+    check_positive(ti, "--integral-time")
+    return PIGains.from_ppm(kp, ti, design.geometry.length_m)
+
+
+# --- pi-design ---------------------------------------------------------------------------
+DESIGN_HELP = """PI design by the paper's rules (Section 4.1) on the rig: the plant's frequency
+response from its linearization at the operating point after the protocol and from a
+swept-sine (multisine) simulation (Figure 6); the PI controller and the loop (Figure 7);
+the closed loop (Figure 8). Gains: the design config's (the paper's) and gains designed on
+the rig with K_P/K_I kept and K_P set for --gain-margin. Writes design.json (gains,
+gain and phase margins, closed-loop bandwidth), frequency_response.csv, swept_sine.csv
+and fig6_plant.png, fig7_loop.png, fig8_closed_loop.png."""
+
+
+def add_design_parser(sub) -> None:
+    p = sub.add_parser("pi-design", help="PI design on the rig (Figures 6-8)",
+                       description=DESIGN_HELP)
+    _config_options(p)
+    _gain_options(p)
+    p.add_argument("--gain-margin", type=float, default=2.0,
+                   help="gain margin the designed K_P leaves (default 2, the paper's)")
+    p.add_argument("--excitation", type=float, default=0.05, metavar="V_RMS",
+                   help="open-loop swept sine, DAC volts rms (default 0.05: near linear)")
+    p.add_argument("--reference-rms", type=float, default=1.0, metavar="UM",
+                   help="closed-loop swept sine, reference um rms (default 1)")
+    add_output_options(p)
+    p.set_defaults(run=run_design)
+
+
+def run_design(args) -> int:
+    design = load_config(args.config)
+    plant = load_config(args.plant)
+    gains = {"paper": _gains(args, design)}
+    if not (args.gain_margin > 1 and math.isfinite(args.gain_margin)):
+        raise InputError(f"--gain-margin {args.gain_margin:g}: must be > 1 and finite")
+    check_positive(args.excitation, "--excitation")
+    if args.excitation > plant.rig.dac.range_V / 3:
+        raise InputError(f"--excitation {args.excitation:g}: at most a third of the DAC "
+                         f"range {plant.rig.dac.range_V:g} V")
+    check_positive(args.reference_rms, "--reference-rms")
+    folder = io.ResultFolder(args.out or "results/pi-design", args.force)
+
+    act = Actuator(plant)
+    dt, L_rod = act.dt, design.geometry.length_m
+    f = D.frequency_grid(dt)
+    lin = D.linearize(plant, D.operating_point(act))
+    P = lin.frequency_response(f)
+    P_design = D.linearize(design).frequency_response(f)
+    ti = gains["paper"].integral_time_s
+    gains["designed"] = D.design_pi(f, P, dt, args.gain_margin, ti)
+
+    loop = ClosedLoop(act)
+    fs, Ps = D.swept_sine_open_loop(loop, D.Multisine(rms=args.excitation))
+    report = {"design_config": design.name, "plant": plant.name,
+              "gain_rule": f"K_P/K_I = {ti:g} s, K_P for gain margin {args.gain_margin:g}",
+              "resonance_Hz": float(f[f > 1000][np.argmax(np.abs(P[f > 1000]))]),
+              "paper": {"phase_margin_deg": 45.0, "gain_margin": 2.0, "bandwidth_Hz": 1140.0}}
+    swept = {"f_Hz": fs, "P_abs_m_per_V": np.abs(Ps), "P_phase_deg": np.degrees(np.angle(Ps))}
+    curves = {"f_Hz": f, "P_abs_m_per_V": np.abs(P), "P_phase_deg": _deg(P),
+              "P_design_abs_m_per_V": np.abs(P_design), "P_design_phase_deg": _deg(P_design)}
+    loops = {}
+    for name, g in gains.items():
+        Lf = pi_frequency_response(f, g, dt) * P
+        Ls = pi_frequency_response(fs, g, dt) * Ps
+        fT, Ts = D.swept_sine_closed_loop(loop, g, D.Multisine(rms=args.reference_rms * 1e-6))
+        peak = f > 1000
+        report[name] = {
+            "gains": g.as_dict(L_rod),
+            "linearization": D.margins(f, Lf, D.closed_loop_stable(lin, g)).as_dict(),
+            "swept_sine": D.margins(fs, Ls).as_dict(),
+            "swept_sine_closed_loop_bandwidth_Hz": D.bandwidth(fT, Ts),
+            "loop_at_resonance_dB": float(20 * np.log10(np.abs(Lf[peak]).max()))}
+        curves.update({f"L_{name}_abs": np.abs(Lf), f"L_{name}_phase_deg": _deg(Lf),
+                       f"T_{name}_abs": np.abs(Lf / (1 + Lf)),
+                       f"T_{name}_phase_deg": _deg(Lf / (1 + Lf)),
+                       f"D_{name}_abs_V_per_m": np.abs(pi_frequency_response(f, g, dt))})
+        swept.update({f"T_{name}_abs": np.abs(Ts), f"T_{name}_phase_deg": np.degrees(np.angle(Ts))})
+        loops[name] = (Lf, Ls, Ts)
+    with folder as out:
+        io.write_json(out / "design.json", report)
+        io.write_csv(out / "frequency_response.csv", curves)
+        io.write_csv(out / "swept_sine.csv", swept)
+        title = f"{plant.name} (design model {design.name})"
+        plots.plant_response(out / "fig6_plant.png", f, P, P_design, fs, Ps, title)
+        plots.loop_response(out / "fig7_loop.png", f, fs, dt, gains, loops, L_rod, title)
+        plots.closed_loop_response(out / "fig8_closed_loop.png", f, fs, loops, title)
+    if not args.quiet:
+        for name in gains:
+            m = report[name]["linearization"]
+            print(f"{name}: K_P {gains[name].K_P_V_per_ppm(L_rod):.4g} V/ppm, phase margin "
+                  f"{m['phase_margin_deg']:.1f} deg, gain margin {m['gain_margin']:.2f}, "
+                  f"bandwidth {m['bandwidth_Hz']:.0f} Hz (paper: 45 deg, 2, 1140 Hz)")
+        print(f"wrote {folder.path}/: design.json, frequency_response.csv, swept_sine.csv, "
+              "fig6_plant.png, fig7_loop.png, fig8_closed_loop.png")
+    return 0
+
+
+def _deg(H):
+    return np.degrees(np.unwrap(np.angle(H)))
+
+
+# --- track -------------------------------------------------------------------------------
+TRACK_HELP = """Run a controller on the rig for a sine reference of --freq Hz and --amplitude um
+(after the magnetization protocol, relative to the remnant): PI (26), open loop (the
+--feedforward voltage alone) or hybrid (33)-(34) (--feedforward plus PI perturbation
+feedback with the same gains). --feedforward is a CSV with a V_dac_V column at the rig
+rate (hocp solve's control.csv); its length sets the horizon. Writes track.csv,
+summary.json (percent RMS error (35) on the measured and the true displacement) and
+track.png."""
+
+
+def add_track_parser(sub) -> None:
+    p = sub.add_parser("track", help="run PI, open-loop or hybrid control on the rig",
+                       description=TRACK_HELP)
+    _config_options(p)
+    p.add_argument("--freq", type=float, required=True, metavar="HZ", help="reference frequency, Hz")
+    p.add_argument("--amplitude", type=float, default=30.0, metavar="UM",
+                   help="reference amplitude, um (default 30, the paper's)")
+    p.add_argument("--periods", type=float, default=None,
+                   help="horizon in reference periods (default 4.25; with --feedforward "
+                        "its length)")
+    p.add_argument("--controller", choices=("pi", "open-loop", "hybrid"), default="pi")
+    p.add_argument("--feedforward", metavar="CSV", default=None,
+                   help="optimal open-loop DAC voltage (V_dac_V column) for open-loop/hybrid")
+    _gain_options(p)
+    add_output_options(p)
+    p.set_defaults(run=run_track)
+
+
+def run_track(args) -> int:
+    design = load_config(args.config)
+    plant = load_config(args.plant)
+    dt = 1.0 / plant.rig.sample_rate_Hz
+    check_frequency(args.freq, plant.rig.sample_rate_Hz)
+    check_positive(args.amplitude, "--amplitude")
+    controller = args.controller.replace("-", "_")
+    if controller == "pi" and args.feedforward is not None:
+        raise InputError("--feedforward: not used by --controller pi (use hybrid or open-loop)")
+    if controller != "pi" and args.feedforward is None:
+        raise InputError(f"--controller {args.controller}: needs --feedforward CSV")
+    gains = _gains(args, design)
+    u_ff = None
+    if args.feedforward is not None:
+        u_ff = io.read_signal_csv(args.feedforward, "V_dac_V", dt)
+        n = u_ff.size
+        if args.periods is not None and round(args.periods / args.freq / dt) != n:
+            raise InputError(f"--periods {args.periods:g}: {round(args.periods / args.freq / dt)} "
+                             f"samples, but --feedforward has {n}")
+        r = args.amplitude * 1e-6 * np.sin(2 * np.pi * args.freq * dt * np.arange(n + 1))
+    else:
+        periods = 4.25 if args.periods is None else args.periods
+        check_positive(periods, "--periods")
+        r = sine_reference(args.freq, args.amplitude * 1e-6, periods, dt)
+        if r.size < 2:
+            raise InputError(f"--periods {periods:g}: shorter than one sample at {args.freq:g} Hz")
+    folder = io.ResultFolder(args.out or f"results/track-{controller}-{args.freq:g}Hz", args.force)
+
+    res = ClosedLoop(Actuator(plant)).run(r, u_ff, gains, controller)
+    s = res.signals
+    summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
+               "freq_Hz": args.freq, "amplitude_m": args.amplitude * 1e-6,
+               "samples": int(r.size - 1), "gains": gains.as_dict(design.geometry.length_m),
+               "percent_rms_error_measured": res.percent_rms_error(True),
+               "percent_rms_error_true": res.percent_rms_error(False),
+               "max_abs_V_dac_V": float(np.nanmax(np.abs(s["V_dac"]))),
+               "current_rms_A": float(np.sqrt(np.mean(s["i"] ** 2))),
+               "current_rating_A_rms": plant.coil.current_rating_A_rms}
+    with folder as out:
+        io.write_csv(out / "track.csv", {
+            "t_s": res.t, "r_m": s["r"], "y_meas_m": s["y_meas"], "y_m": s["y"], "e_m": s["e"],
+            "u_V": s["u"], "u_ff_V": s["u_ff"], "V_dac_V": s["V_dac"], "i_A": s["i"]})
+        io.write_json(out / "summary.json", summary)
+        plots.tracking(out / "track.png", res, f"{plant.name}: {controller}, {args.freq:g} Hz")
+    if not args.quiet:
+        print(f"wrote {folder.path}/: track.csv, summary.json, track.png (error "
+              f"{summary['percent_rms_error_measured']:.3g} % measured, "
+              f"{summary['percent_rms_error_true']:.3g} % true)")
+    return 0

@@ -1,0 +1,162 @@
+"""Controllers running on the virtual rig: PI (26), open loop, hybrid (33)-(34).
+
+One law covers all three: at sample k the rig measures y_meas,k (ADC, relative to the
+remnant), and the controller commands
+
+    u_k = u*_k + K_P e_k + I_k,    I_k+1 = I_k + K_I dt e_k,    e_k = r_k - y_meas,k,
+
+to the DAC (which quantizes and saturates it inside the plant step). PI control is
+u* = 0; open loop is K_P = K_I = 0; the hybrid law is both, with (33)'s
+delta u = -K_P (y - r) - K_I int (y - r) being exactly the feedback part above.
+
+The closed loop is one CasADi Function per sample (the controller around the plant's own
+compiled ``Actuator.step_function``), run over the horizon with mapaccum: no Python loop
+per sample. Gains, feedforward and reference are inputs, so one compiled runner serves
+every controller and every reference of the same length.
+
+Timing: the ADC samples y at t_k, u_k is applied at once and held over (t_k, t_k+1]
+(the dSPACE board computes within microseconds of the sample; that latency is ignored).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from ..ocp.problem import percent_rms_error
+from ..plant.actuator import OUTPUTS, Actuator
+from ..plant.protocol import PreparedRig, prepare
+from .pi import ZERO, PIGains
+
+CONTROLLERS = ("pi", "open_loop", "hybrid")
+
+
+@dataclass
+class ClosedLoopResult:
+    """A closed-loop run (SI units), one row per sample instant t[k] = k dt, k = 0..n.
+
+    ``signals`` holds the plant's OUTPUTS (y and y_meas relative to the remnant) and
+    u (controller command before the DAC, V), u_ff (feedforward, V), r (reference, m) and
+    e (r - y_meas, m); u, u_ff and V_dac at row k act over (t_k, t_k+1], NaN in the last
+    row. ``state`` is the plant state after the last sample."""
+
+    controller: str
+    gains: PIGains
+    t: np.ndarray
+    signals: dict
+    state: np.ndarray = field(repr=False)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    def percent_rms_error(self, measured: bool = True) -> float:
+        """Eq. (35) with the square root, over t_0..t_n, on the measured (default) or
+        the true displacement."""
+        y = self["y_meas"] if measured else self["y"]
+        return percent_rms_error(y, self["r"])
+
+
+class ClosedLoop:
+    """The feedback loop around one rig (an :class:`Actuator`, built from the plant config)."""
+
+    def __init__(self, act: Actuator):
+        self.act = act
+        self.dt = act.dt
+        self._runners: dict[int, ca.Function] = {}
+        self._prepared: PreparedRig | None = None
+
+    @property
+    def n_state(self) -> int:
+        return self.act.layout.size + 2      # plant state, integrator I (V), y_meas (m)
+
+    def step_function(self) -> ca.Function:
+        """loop_step(w, r, u_ff, gains, y_off, noise) -> (w_next, out).
+
+        w = [plant state; I_k; y_meas,k relative to the remnant]; gains = [K_P, K_I] in
+        SI; y_off: the remnant the rig subtracts from its raw measurement (m);
+        out = [u_k, e_k, plant outputs at t_k+1 (raw, as ``OUTPUTS``)]."""
+        ns = self.act.layout.size
+        w, r, u_ff = ca.MX.sym("w", self.n_state), ca.MX.sym("r"), ca.MX.sym("u_ff")
+        gains, y_off, noise = ca.MX.sym("gains", 2), ca.MX.sym("y_off"), ca.MX.sym("noise", 2)
+        s, integral, y_meas = w[:ns], w[ns], w[ns + 1]
+        e = r - y_meas
+        u = u_ff + gains[0] * e + integral            # forward rectangle (pi.py)
+        integral_next = integral + gains[1] * self.dt * e
+        s_next, out = self.act.step_function(s, u, noise)
+        y_meas_next = out[OUTPUTS.index("y_meas")] - y_off
+        return ca.Function("loop_step", [w, r, u_ff, gains, y_off, noise],
+                           [ca.vertcat(s_next, integral_next, y_meas_next), ca.vertcat(u, e, out)],
+                           ["w", "r", "u_ff", "gains", "y_off", "noise"], ["w_next", "out"])
+
+    def _runner(self, n: int) -> ca.Function:
+        if n not in self._runners:
+            if not self._runners:
+                self._step = self.step_function()
+            self._runners[n] = self._step.mapaccum(n)
+        return self._runners[n]
+
+    def prepared(self) -> PreparedRig:
+        """The rig after the magnetization protocol (computed once, reused by every run:
+        the protocol is the same for all of them)."""
+        if self._prepared is None:
+            self._prepared = prepare(self.act)
+        return self._prepared
+
+    def run(self, reference, u_ff=None, gains: PIGains | None = None, controller: str | None = None,
+            prepared: PreparedRig | None = None, noise=None) -> ClosedLoopResult:
+        """Run a controller on the rig after the protocol.
+
+        reference: r at t_0..t_n (m, n + 1 values, relative to the remnant, r_0 should
+        be 0). u_ff: feedforward DAC voltage u*_0..u*_n-1 (V), e.g. the optimal open-loop
+        input; None is zero. gains: default the plant config's ``control.pi``.
+        controller: "pi" (u_ff must be None), "open_loop" (gains ignored) or "hybrid";
+        default: "pi" without u_ff, "hybrid" with it. noise: (2, n) ADC noise (V), default
+        the actuator's seeded stream."""
+        r = np.asarray(reference, float).ravel()
+        n = r.size - 1
+        if n < 1:
+            raise InputError(f"reference: needs at least 2 samples, got {r.size}")
+        if controller is None:
+            controller = "pi" if u_ff is None else "hybrid"
+        if controller not in CONTROLLERS:
+            raise InputError(f"controller {controller!r}: must be one of {', '.join(CONTROLLERS)}")
+        if controller == "pi" and u_ff is not None:
+            raise InputError("controller 'pi': takes no feedforward (use 'hybrid')")
+        if controller != "pi" and u_ff is None:
+            raise InputError(f"controller {controller!r}: needs a feedforward u_ff")
+        uff = np.zeros(n) if u_ff is None else np.asarray(u_ff, float).ravel()
+        if uff.size != n:
+            raise InputError(f"u_ff: {uff.size} samples for a reference of {r.size} "
+                             f"(needs one fewer: {n})")
+        if gains is None:
+            gains = PIGains.from_config(self.act.cfg)
+        if controller == "open_loop":
+            gains = ZERO
+        prep = self.prepared() if prepared is None else prepared
+        noise = self.act.noise(n) if noise is None else np.asarray(noise, float)
+        y_meas0 = self._measured_at_start(prep)
+        w0 = np.concatenate([prep.state, [0.0, y_meas0 - prep.y_meas_remnant]])
+        tile = lambda v: np.tile(np.reshape(v, (-1, 1)), (1, n))  # noqa: E731
+        W, Y = self._runner(n)(w0, r[:-1].reshape(1, -1), uff.reshape(1, -1),
+                               tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]),
+                               tile(prep.y_meas_remnant), noise)
+        Y = np.array(Y)
+        first = self.act.outputs_at(prep.state)
+        first["y_meas"] = y_meas0
+        sig = {k: np.concatenate([[first[k]], Y[2 + j]]) for j, k in enumerate(OUTPUTS)}
+        self.act._check_window(sig["H"])
+        sig["y"] = sig["y"] - prep.y_remnant
+        sig["y_meas"] = sig["y_meas"] - prep.y_meas_remnant
+        held = lambda v: np.append(v, np.nan)  # noqa: E731   one value per interval
+        sig["V_dac"] = held(sig["V_dac"][1:])
+        sig.update(u=held(Y[0]), u_ff=held(uff), e=r - sig["y_meas"], r=r)
+        return ClosedLoopResult(controller, gains, self.dt * np.arange(n + 1), sig,
+                                np.array(W[:self.act.layout.size, -1]).ravel())
+
+    def _measured_at_start(self, prep: PreparedRig) -> float:
+        """What the ADC read at drive start (raw, m): the protocol's last measurement."""
+        if prep.magnetization is not None:
+            return float(prep.magnetization["y_meas"][-1])
+        return self.act.outputs_at(prep.state)["y_meas"]

@@ -1,0 +1,264 @@
+"""Control: the discrete PI law against the continuous one, the closed loop and the
+linearization against an independent scipy computation in the linear limit, margins of
+a loop with known margins, and the perturbation loop (33)-(34)."""
+import json
+
+import numpy as np
+import pytest
+import scipy.optimize
+import scipy.signal as sig
+
+from conftest import variant
+from hysteresis_ocp.control import ClosedLoop, PIGains
+from hysteresis_ocp.control import design as D
+from hysteresis_ocp.control.pi import pi_frequency_response, pi_response
+from hysteresis_ocp.plant import Actuator
+from hysteresis_ocp.plant.chain import quantize
+from hysteresis_ocp.plant.coil import MU0
+from test_cli import assert_clean_error, hocp
+
+PAPER = PIGains.from_ppm(2e-2, 30.0, 0.1)
+DT = 1e-4
+
+
+@pytest.fixture(scope="module")
+def quick_cfg():
+    """Hysteretic default actuator on a small grid, short protocol, sensor noise on."""
+    return variant(material={"grid": {"n_coercive": 4, "n_interaction": 16}},
+                   protocol={"magnetization": {"frequency_Hz": 20.0, "amplitude_V": 1.0,
+                                               "cycles": 0.5}},
+                   rig={"noise": {"displacement_V_rms": 4e-4, "current_V_rms": 1e-3, "seed": 3}})
+
+
+@pytest.fixture(scope="module")
+def linear_loop(linear_cfg):
+    return ClosedLoop(Actuator(linear_cfg, quantize=False))
+
+
+# --- the PI law --------------------------------------------------------------------------
+def test_paper_gains_in_si():
+    assert PAPER.K_P_V_per_m == pytest.approx(2e5)          # 2e-2 V per 0.1 um
+    assert PAPER.K_I_V_per_m_s == pytest.approx(2e5 / 30)
+    assert PIGains.from_config(variant()) == PAPER
+
+
+def test_discrete_pi_step_response_is_the_continuous_one_at_the_samples():
+    k = np.arange(200)
+    u = pi_response(np.ones(k.size), PAPER, DT)
+    np.testing.assert_allclose(u, PAPER.K_P_V_per_m + PAPER.K_I_V_per_m_s * k * DT, rtol=1e-13)
+    # ramp e = t: continuous K_P t + K_I t^2/2; the held error integrates to K_I t (t - dt)/2
+    t = k * DT
+    u = pi_response(t, PAPER, DT)
+    np.testing.assert_allclose(u, PAPER.K_P_V_per_m * t + PAPER.K_I_V_per_m_s * t * (t - DT) / 2,
+                               rtol=1e-12, atol=1e-12)
+
+
+def test_discrete_pi_frequency_response_tends_to_the_continuous_one():
+    g = PIGains(2e5, 2e7)                     # integral corner at 16 Hz, to see it
+    for f in (1.0, 10.0, 100.0):
+        Dz = pi_frequency_response(f, g, DT)
+        Ds = g.K_P_V_per_m + g.K_I_V_per_m_s / (2j * np.pi * f)
+        # dt/(z - 1) = 1/(j w) - dt/2 + O(w dt^2)
+        assert abs(Dz - (Ds - g.K_I_V_per_m_s * DT / 2)) <= 1e-3 * abs(Ds)
+
+
+def test_the_closed_loop_runs_the_discrete_law(quick_cfg):
+    """Quantized, noisy, hysteretic: the DAC gets exactly pi_response(e), quantized."""
+    loop = ClosedLoop(Actuator(quick_cfg))
+    r = 20e-6 * np.sin(2 * np.pi * 300 * DT * np.arange(81))
+    res = loop.run(r)
+    u = pi_response(res["e"][:-1], PAPER, DT)
+    np.testing.assert_allclose(res["u"][:-1], u, rtol=1e-12, atol=1e-12)
+    dac = np.array(quantize(u, quick_cfg.rig.dac)).ravel()
+    np.testing.assert_array_equal(res["V_dac"][:-1], dac)
+    assert res["y_meas"][0] == 0.0 and np.std(res["y_meas"] - res["y"]) > 0   # noise on
+
+
+# --- independent linear reference ----------------------------------------------------------
+def scipy_plant(cfg):
+    """DAC volts -> measured displacement in the linear limit, written out here from the
+    parameters (amplifier, coil with mu_r = 1 + chi, lumped structure, probe, signal
+    amplifier; the converters' scale factors cancel), ZOH-discretized by scipy."""
+    n, A, chi = cfg.coil.turns_per_m, cfg.geometry.area_m2, cfg.material.chi_m
+    L = n * cfg.geometry.length_m * A * MU0 * n * (1 + chi)
+    R = cfg.coil.resistance_ohm
+    rig = cfg.rig
+    wa, wp, ws = (2 * np.pi * b for b in (rig.amplifier.bandwidth_Hz, rig.probe.bandwidth_Hz,
+                                          rig.signal_amplifier.bandwidth_Hz))
+    s = cfg.structure.lumped
+    num = [rig.amplifier.gain_V_per_V * wa * A * cfg.force.a1_N_per_A_m * chi * n * wp * ws]
+    den = np.polymul(np.polymul(np.polymul([1, wa], [L, R]),
+                                [s.mass_kg, s.damping_N_s_per_m, s.stiffness_N_per_m]),
+                     np.polymul([1, wp], [1, ws]))
+    numd, dend, _ = sig.cont2discrete((num, den), 1 / rig.sample_rate_Hz, "zoh")
+    return numd.ravel(), dend
+
+
+def scipy_loop(cfg, gains, f):
+    """(P, T, S) at f: plant, closed loop and sensitivity with the discrete PI."""
+    num, den = scipy_plant(cfg)
+    z = np.exp(2j * np.pi * f * DT)
+    P = np.polyval(num, z) / np.polyval(den, z)
+    L = (gains.K_P_V_per_m + gains.K_I_V_per_m_s * DT / (z - 1)) * P
+    return P, L / (1 + L), 1 / (1 + L)
+
+
+def scipy_stable(cfg, gains) -> bool:
+    """Roots of (z - 1) den + (K_P (z - 1) + K_I dt) num inside the unit circle."""
+    num, den = scipy_plant(cfg)
+    kp, ki = gains.K_P_V_per_m, gains.K_I_V_per_m_s
+    char = np.polyadd(np.polymul([1, -1], den), np.polymul([kp, ki * DT - kp], num))
+    return bool(np.max(np.abs(np.roots(char))) < 1)
+
+
+def steady_amplitude(t, v, f, periods):
+    """Complex amplitude of v at f (v ~ Im(c e^{jwt})) over the last periods, with an
+    offset and a slow drift (the integrator's 30 s mode) fitted alongside."""
+    w = 2 * np.pi * f
+    keep = t > t[-1] - periods / f
+    A = np.column_stack([np.sin(w * t[keep]), np.cos(w * t[keep]), np.ones(keep.sum()), t[keep]])
+    c = np.linalg.lstsq(A, v[keep], rcond=None)[0]
+    return c[0] + 1j * c[1]
+
+
+def sine_run(loop, f, amplitude, gains=None, u_ff=None, controller=None, settle_s=0.03,
+             periods=3):
+    n = int(round((settle_s + periods / f) / DT))
+    t = DT * np.arange(n + 1)
+    r = amplitude * np.sin(2 * np.pi * f * t)
+    return t, loop.run(r, u_ff=None if u_ff is None else u_ff(t[:-1]), gains=gains,
+                       controller=controller)
+
+
+@pytest.mark.parametrize("f", [100.0, 500.0])
+def test_pi_closed_loop_linear_limit_matches_scipy(linear_cfg, linear_loop, f):
+    gains = PAPER.scaled(0.5)
+    t, res = sine_run(linear_loop, f, 10e-6, gains)
+    T = steady_amplitude(t, res["y_meas"], f, 3) / 10e-6
+    _, T_ref, _ = scipy_loop(linear_cfg, gains, f)
+    print(f"\nPI linear limit {f:g} Hz: |T| {abs(T):.4f}, |T/T_ref - 1| = {abs(T / T_ref - 1):.1e}")
+    assert abs(T / T_ref - 1) < 5e-3
+
+
+def test_linearization_and_stability_match_scipy(linear_cfg):
+    lin = D.linearize(linear_cfg)
+    f = np.array([50.0, 300.0, 1000.0])
+    P = lin.frequency_response(f)
+    P_ref, _, _ = scipy_loop(linear_cfg, PAPER, f)
+    err = np.abs(P / P_ref - 1)
+    print(f"\nlinearization vs scipy at {f} Hz: {err}")
+    assert np.all(err < 1e-2)  # the plant's own substep integration error (5e-3 at 1 kHz)
+    for scale in (0.5, 1.0, 3.0):
+        assert D.closed_loop_stable(lin, PAPER.scaled(scale)) == scipy_stable(linear_cfg, PAPER.scaled(scale))
+
+
+def test_margins_of_a_loop_with_known_margins():
+    """L(s) = 1/(s (s + 1)^2): phase -180 deg at w = 1 where |L| = 1/2 (gain margin 2);
+    |L| = 1 at w (1 + w^2) = 1."""
+    w = np.geomspace(1e-2, 1e2, 4000)
+    L = 1 / (1j * w * (1j * w + 1) ** 2)
+    m = D.margins(w / (2 * np.pi), L)
+    wc = scipy.optimize.brentq(lambda x: x * (1 + x**2) - 1, 0.1, 1)
+    assert m.gain_margin == pytest.approx(2.0, rel=1e-4)
+    assert m.phase_crossover_Hz == pytest.approx(1 / (2 * np.pi), rel=1e-4)
+    assert m.gain_crossover_Hz == pytest.approx(wc / (2 * np.pi), rel=1e-4)
+    assert m.phase_margin_deg == pytest.approx(90 - 2 * np.degrees(np.arctan(wc)), abs=1e-2)
+    T = np.abs(L / (1 + L))
+    wb = w[np.argmax(T < T[0] / 2**0.5)]
+    assert m.bandwidth_Hz == pytest.approx(wb / (2 * np.pi))
+
+
+def test_gain_margin_rule_gives_the_margin():
+    lin = D.linearize(variant(material={"kernel": "reversible"}, protocol={"magnetization": None}))
+    f = D.frequency_grid(DT)
+    P = lin.frequency_response(f)
+    g = D.design_pi(f, P, DT, gain_margin=2.0, integral_time_s=30.0)
+    assert g.integral_time_s == pytest.approx(30.0)
+    assert D.margins(f, pi_frequency_response(f, g, DT) * P).gain_margin == pytest.approx(2.0, rel=1e-6)
+
+
+# --- the perturbation loop -----------------------------------------------------------------
+def test_hybrid_with_zero_tracking_error_applies_the_feedforward_exactly(quick_cfg):
+    """Open loop first; then the hybrid law with the measured open-loop response as
+    reference (same noise): the error is zero at every sample, so the DAC receives u*."""
+    act = Actuator(quick_cfg)
+    loop = ClosedLoop(act)
+    n = 120
+    u_ff = 0.6 * np.sin(2 * np.pi * 400 * DT * np.arange(n))
+    noise = act.noise(n)
+    ol = loop.run(np.zeros(n + 1), u_ff, controller="open_loop", noise=noise)
+    hyb = loop.run(ol["y_meas"], u_ff, PAPER, "hybrid", noise=noise)
+    assert np.all(hyb["e"] == 0.0)
+    np.testing.assert_array_equal(hyb["u"][:-1], u_ff)
+    np.testing.assert_array_equal(hyb["y"], ol["y"])
+    # and with zero feedforward the hybrid law is PI
+    r = 20e-6 * np.sin(2 * np.pi * 400 * DT * np.arange(n + 1))
+    pi = loop.run(r, gains=PAPER, controller="pi", noise=noise)
+    hyb0 = loop.run(r, np.zeros(n), PAPER, "hybrid", noise=noise)
+    np.testing.assert_array_equal(hyb0["u"], pi["u"])
+    np.testing.assert_array_equal(hyb0["y_meas"], pi["y_meas"])
+
+
+def test_perturbation_feedback_reduces_a_mismatched_feedforward_error_by_the_sensitivity(linear_cfg):
+    """Linear limit: u* inverts a design model whose a1 is 20 % high; on the true plant the
+    open-loop error is e_ol = r - P u*, and the hybrid error must be S e_ol (S = 1/(1 + L)
+    of the true plant, from scipy)."""
+    f, amp = 300.0, 10e-6
+    design = variant(material={"kernel": "reversible"}, protocol={"magnetization": None},
+                     force={"a1_N_per_A_m": 1.2 * linear_cfg.force.a1_N_per_A_m})
+    P_model, _, _ = scipy_loop(design, PAPER, f)
+    U = 1 / P_model                                    # r = Im(e^{jwt}) amp
+    u_ff = lambda t: amp * np.imag(U * np.exp(2j * np.pi * f * t))  # noqa: E731
+    loop = ClosedLoop(Actuator(linear_cfg, quantize=False))
+    t, ol = sine_run(loop, f, amp, u_ff=u_ff, controller="open_loop")
+    _, hyb = sine_run(loop, f, amp, gains=PAPER, u_ff=u_ff, controller="hybrid")
+    e_ol = steady_amplitude(t, ol["e"], f, 3)
+    e_hyb = steady_amplitude(t, hyb["e"], f, 3)
+    _, _, S = scipy_loop(linear_cfg, PAPER, f)
+    print(f"\nperturbation loop {f:g} Hz: |e_ol| {abs(e_ol):.3e} m, |e_hyb/e_ol| "
+          f"{abs(e_hyb / e_ol):.4f}, |S| {abs(S):.4f}")
+    assert abs(e_ol) == pytest.approx(amp * abs(1 - 1 / 1.2), rel=0.02)
+    assert abs(e_hyb / e_ol / S - 1) < 0.01
+
+
+# --- command line --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def quick_plant(tmp_path_factory):
+    from conftest import CONFIGS
+    d = tmp_path_factory.mktemp("plant")
+    (d / "quick.yaml").write_text(
+        f"extends: {CONFIGS / 'oty77.yaml'}\nname: quick\n"
+        "material: {grid: {n_coercive: 4, n_interaction: 8}}\n"
+        "protocol: {magnetization: null}\n")
+    return d / "quick.yaml"
+
+
+@pytest.mark.parametrize("cmd, args, fragments", [
+    ("track", ["--freq", "6000"], ["--freq 6000", "Nyquist"]),
+    ("track", ["--freq", "100", "--controller", "hybrid"], ["--controller hybrid", "--feedforward"]),
+    ("track", ["--freq", "100", "--kp", "-1"], ["--kp -1", ">= 0"]),
+    ("track", ["--freq", "100", "--controller", "lqr"], ["--controller", "invalid choice"]),
+    ("pi-design", ["--gain-margin", "0.5"], ["--gain-margin 0.5", "> 1"]),
+    ("pi-design", ["--excitation", "5"], ["--excitation 5", "DAC range"]),
+])
+def test_bad_arguments(cmd, args, fragments, tmp_path):
+    assert_clean_error(hocp(cmd, *args, "--out", str(tmp_path / "o")), *fragments)
+    assert not (tmp_path / "o").exists()
+
+
+def test_track_and_pi_design_write_their_files(quick_plant, tmp_path):
+    out = tmp_path / "track"
+    p = hocp("track", "--freq", "500", "--periods", "2", "--plant", str(quick_plant),
+             "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["controller"] == "pi" and 0 < s["percent_rms_error_measured"] < 100
+    assert (out / "track.png").stat().st_size > 0 and (out / "track.csv").exists()
+    out = tmp_path / "design"
+    p = hocp("pi-design", "--plant", str(quick_plant), "--config", str(quick_plant),
+             "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    d = json.loads((out / "design.json").read_text())
+    assert d["designed"]["linearization"]["gain_margin"] == pytest.approx(2.0, rel=1e-6)
+    for name in ("fig6_plant.png", "fig7_loop.png", "fig8_closed_loop.png", "swept_sine.csv"):
+        assert (out / name).stat().st_size > 0
