@@ -96,9 +96,10 @@ def run_design(args) -> int:
 
     loop = ClosedLoop(act)
     fs, Ps = D.swept_sine_open_loop(loop, D.Multisine(rms=args.excitation))
+    f_res = _resonance(f, P)
     report = {"design_config": design.name, "plant": plant.name,
               "gain_rule": f"K_P/K_I = {ti:g} s, K_P for gain margin {args.gain_margin:g}",
-              "resonance_Hz": float(f[f > 1000][np.argmax(np.abs(P[f > 1000]))]),
+              "resonance_Hz": f_res if np.isfinite(f_res) else None,
               "paper": {"phase_margin_deg": 45.0, "gain_margin": 2.0, "bandwidth_Hz": 1140.0}}
     swept = {"f_Hz": fs, "P_abs_m_per_V": np.abs(Ps), "P_phase_deg": np.degrees(np.angle(Ps))}
     curves = {"f_Hz": f, "P_abs_m_per_V": np.abs(P), "P_phase_deg": _deg(P),
@@ -108,13 +109,14 @@ def run_design(args) -> int:
         Lf = pi_frequency_response(f, g, dt) * P
         Ls = pi_frequency_response(fs, g, dt) * Ps
         fT, Ts = D.swept_sine_closed_loop(loop, g, D.Multisine(rms=args.reference_rms * 1e-6))
-        peak = f > 1000
+        peak = np.argmin(np.abs(f - f_res)) if np.isfinite(f_res) else None
         report[name] = {
             "gains": g.as_dict(L_rod),
             "linearization": D.margins(f, Lf, D.closed_loop_stable(lin, g)).as_dict(),
             "swept_sine": D.margins(fs, Ls).as_dict(),
             "swept_sine_closed_loop_bandwidth_Hz": D.bandwidth(fT, Ts),
-            "loop_at_resonance_dB": float(20 * np.log10(np.abs(Lf[peak]).max()))}
+            "loop_at_resonance_dB": (None if peak is None
+                                     else float(20 * np.log10(np.abs(Lf[peak]))))}
         curves.update({f"L_{name}_abs": np.abs(Lf), f"L_{name}_phase_deg": _deg(Lf),
                        f"T_{name}_abs": np.abs(Lf / (1 + Lf)),
                        f"T_{name}_phase_deg": _deg(Lf / (1 + Lf)),
@@ -138,6 +140,13 @@ def run_design(args) -> int:
         print(f"wrote {folder.path}/: design.json, frequency_response.csv, swept_sine.csv, "
               "fig6_plant.png, fig7_loop.png, fig8_closed_loop.png")
     return 0
+
+
+def _resonance(f, P) -> float:
+    """Frequency of the highest local maximum of |P| above 1 kHz (nan if none), Hz."""
+    m = np.abs(P)
+    k = np.nonzero((m[1:-1] > m[:-2]) & (m[1:-1] > m[2:]) & (f[1:-1] > 1000))[0] + 1
+    return float(f[k[np.argmax(m[k])]]) if k.size else float("nan")
 
 
 def _deg(H):
