@@ -106,7 +106,7 @@ class Margins:
     gain_crossover_Hz: float
     bandwidth_Hz: float            # first f with |T| 3 dB below |T(f[0])|
     peak_closed_loop_dB: float     # max |T| in dB
-    stable: bool                   # closed-loop poles inside the unit circle (linear model)
+    stable: bool | None            # linearized loop's poles inside |z| = 1 (None: not checked)
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -121,7 +121,7 @@ def _crossings(f, g):
     return out
 
 
-def margins(f: np.ndarray, L: np.ndarray, stable: bool = True) -> Margins:
+def margins(f: np.ndarray, L: np.ndarray, stable: bool | None = None) -> Margins:
     """Margins of the loop L sampled on an increasing grid f (Hz), dense enough that
     the phase unwraps (log spacing, hundreds of points to Nyquist)."""
     phase = np.unwrap(np.angle(L))
@@ -143,7 +143,7 @@ def margins(f: np.ndarray, L: np.ndarray, stable: bool = True) -> Margins:
             pm, f_gc = p, fc
     T = L / (1 + L)
     return Margins(float(gm), f_pc, float(pm), f_gc, bandwidth(f, T),
-                   float(20 * np.log10(np.abs(T).max())), bool(stable))
+                   float(20 * np.log10(np.abs(T).max())), stable)
 
 
 def bandwidth(f: np.ndarray, T: np.ndarray) -> float:
