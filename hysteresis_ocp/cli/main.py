@@ -6,6 +6,7 @@ import sys
 
 from ..errors import USER_ERRORS
 from . import design, simulate, solve
+from . import fit
 
 
 class _Parser(argparse.ArgumentParser):
@@ -19,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     solve.add_parser(sub)
     simulate.add_parser(sub)
+    fit.add_parser(sub)
     design.add_design_parser(sub)
     design.add_track_parser(sub)
     return p

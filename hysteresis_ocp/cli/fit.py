@@ -1,0 +1,94 @@
+"""``hocp fit``: estimate chosen parameters of a config from recorded drives."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+from ..config import load_config
+from ..errors import InputError
+from ..experiment import io
+from ..fit.data import COLUMNS_HELP, read_recording
+from ..fit.estimate import Problem, fit
+from ..fit.params import CATALOGUE
+from ..fit.report import report_text, write_config, write_outputs
+
+HELP = f"""Identification (paper Section 3.4): nonlinear least squares of the simulated
+displacement (and, with a voltage column, of the current-voltage relation) against one or
+more recordings, driven by the recorded current. Recordings are CSVs sampled at the
+config's rig rate with columns {COLUMNS_HELP}; hocp simulate writes them. Writes the
+fitted config (valid for every other command) and a report folder: report.txt and
+report.json (fit error per recording, values with 95 % intervals from the Jacobian,
+correlations, what the data cannot separate), fit-<name>.csv and loops-<name>.png
+(measured and fitted loops). Parameters: {', '.join(CATALOGUE)}. Exits with 1 if the
+solver stops before converging (the report says so)."""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("fit", help="fit config parameters to recordings", description=HELP)
+    p.add_argument("data", nargs="+", metavar="DATA", help="recording CSV files")
+    p.add_argument("--config", metavar="PATH", default=None,
+                   help="start config (YAML); default: the packaged oty77.yaml")
+    p.add_argument("--params", required=True, metavar="LIST",
+                   help="comma-separated config keys to fit, e.g. "
+                        "force.a1_N_per_A_m,material.coercive.median_A_per_m")
+    p.add_argument("--out", required=True, metavar="FITTED.yaml", help="fitted config to write")
+    p.add_argument("--report", metavar="DIR", default=None,
+                   help="report folder (default: FITTED-report next to --out)")
+    p.add_argument("--skip-s", type=float, default=0.0, metavar="S",
+                   help="leave the first S seconds of each recording out of the residuals "
+                        "(default 0)")
+    p.add_argument("--no-voltage", action="store_true",
+                   help="fit the displacement only, even where a voltage was recorded")
+    p.add_argument("--max-evaluations", type=int, default=60, metavar="N",
+                   help="model evaluations per solver pass (default 60)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing fitted config and report folder")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    cfg = load_config(args.config)
+    names = [n.strip() for n in args.params.split(",") if n.strip()]
+    if not (math.isfinite(args.skip_s) and args.skip_s >= 0):
+        raise InputError(f"--skip-s {args.skip_s:g}: must be >= 0 and finite")
+    if args.max_evaluations < 1:
+        raise InputError(f"--max-evaluations {args.max_evaluations}: must be >= 1")
+    out = Path(args.out)
+    if out.suffix not in (".yaml", ".yml"):
+        raise InputError(f"--out {out}: name a .yaml file for the fitted config")
+    if out.is_dir():
+        raise InputError(f"--out {out}: is a folder; name a .yaml file")
+    if out.exists() and not args.force:
+        raise InputError(f"--out {out}: exists; choose another name or pass --force to replace it")
+    if not out.parent.is_dir():
+        raise InputError(f"--out {out}: folder {out.parent} does not exist")
+    report_dir = Path(args.report) if args.report else out.with_name(out.stem + "-report")
+    folder = io.ResultFolder(report_dir, args.force)
+    recordings = [read_recording(p, cfg.rig.sample_rate_Hz) for p in args.data]
+    problem = Problem(cfg, names, recordings, skip_s=args.skip_s,
+                      use_voltage=not args.no_voltage)
+
+    def progress(stage, sol):
+        if not args.quiet:
+            print(f"  {stage}: {sol.nfev} evaluations, cost {sol.cost:.6g} ({sol.message})",
+                  flush=True)
+
+    result = fit(problem, args.max_evaluations, progress)
+    title = (f"hocp fit: {', '.join(names)} of {cfg.name} ({args.config or 'oty77.yaml'}) "
+             f"from {', '.join(str(p) for p in args.data)}")
+    header = (f"Fitted by hocp fit from {args.config or 'oty77.yaml'} and "
+              f"{', '.join(Path(p).name for p in args.data)}\nfitted keys: {', '.join(names)}\n"
+              f"report: {report_dir}")
+    with folder as d:
+        write_outputs(d, problem, result, title, out)
+        write_config(out, result, header)
+    if not result.success:
+        print(f"hocp fit: the solver stopped before converging ({result.status}); "
+              f"results in {out} and {report_dir} are marked so", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(report_text(problem, result, title), end="")
+        print(f"wrote {out} and {report_dir}/")
+    return 0
