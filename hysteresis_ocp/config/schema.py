@@ -205,11 +205,15 @@ class Weights(Section):
     Q_per_m2_s: NonNeg = Field(1e12, description="tracking weight, 1/(m^2 s)")
     R_per_V2_s: NonNeg = Field(1e-6, description="input weight, 1/(V^2 s) (DAC volts)")
     P_per_m2: NonNeg = Field(0.0, description="terminal weight, 1/m^2")
+    Rd_per_V2_s: NonNeg = Field(0.0, description="weight on the DAC input's change "
+                                "between samples, 1/(V^2 s): sum_k dt Rd (u_k - u_k-1)^2")
 
 
 class Reference(Section):
     amplitude_m: Pos = Field(30e-6, description="sine amplitude of the reference, m")
     periods: Pos = Field(4.25, description="horizon in reference periods")
+    lead_in_s: NonNeg = Field(0.0, description="the drive starts this long before the "
+                              "reference, untracked, s (rounded to samples)")
 
 
 class Ipopt(Section):

@@ -66,7 +66,8 @@ class MultipleShooting:
         probe = run_drive(act, 0.5 * np.sin(w * act.dt * k), p.prepared)
         gain = _harmonic(probe["y"][1:], w, act.dt * (k + 1)) / 0.5
         amp = np.max(np.abs(r))
-        u = np.clip(amp / abs(gain) * np.sin(w * act.dt * k - np.angle(gain)), -p.u_max, p.u_max)
+        phase = w * act.dt * (k - p.lead_in) - np.angle(gain)
+        u = np.clip(amp / abs(gain) * np.sin(phase), -p.u_max, p.u_max)
         sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
         S = sim.states
         Hk = act.coil.field(S[act.layout.i])
@@ -97,6 +98,8 @@ class MultipleShooting:
         else:
             self.s_scale = np.maximum(
                 np.max(np.abs(np.hstack([g["S"], p.prepared.state[:, None]])), axis=1), 1e-12)
+            self.s_scale[act.layout.x] = 1.0     # fractions live in [0, 1]; the guess may
+            # leave some at exactly 0, whose own scale would magnify every later change
         nv = self.nv = 1 + m + ns
         nc, nz = ns + m, ns + nv
         stage, jac, hess = self._stage_functions()
@@ -110,8 +113,12 @@ class MultipleShooting:
         C_full = np.zeros((1, ns))
         C_full[0, act.layout.z] = act.C_y
         C_full = ca.sparsify(ca.DM(C_full))      # structural zeros: a sparse cost Hessian
-        e = ca.mtimes(C_full, S) - ca.DM(p.reference[1:] + p.prepared.y_remnant).T
-        J = 0.5 * p.dt * (p.Q * ca.sumsqr(e) + p.R * ca.sumsqr(U)) + 0.5 * p.P * e[-1] ** 2
+        r_full = np.nan_to_num(p.reference_full[1:]) + p.prepared.y_remnant
+        mask = ca.DM(p.tracked[1:].astype(float)).T       # no tracking over the lead-in
+        e = (ca.mtimes(C_full, S) - ca.DM(r_full).T) * mask
+        dU = U[1:] - U[:-1]
+        J = (0.5 * p.dt * (p.Q * ca.sumsqr(e) + p.R * ca.sumsqr(U) + p.Rd * ca.sumsqr(dU))
+             + 0.5 * p.P * e[-1] ** 2)
         self.J_scale = 0.5 * p.Q * p.dt * N * max(np.max(np.abs(p.reference)), 1e-9) ** 2 or 1.0
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
@@ -207,11 +214,11 @@ class MultipleShooting:
         y0 = (act.C_y @ s0[act.layout.z]).item()
         y = np.concatenate([[y0], Y.ravel()]) - p.prepared.y_remnant
         return OCPResult(
-            t=p.t, u=U.ravel(), i=i, H=act.coil.field(i), y=y, reference=p.reference,
+            t=p.t, u=U.ravel(), i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
             status=stats["return_status"], success=bool(stats["success"]),
             iterations=int(stats["iter_count"]), cost=float(sol["f"]) * self.J_scale,
             build_s=self.build_s, solve_s=solve_s,
-            percent_rms_error=percent_rms_error(y, p.reference), stats=stats,
+            percent_rms_error=percent_rms_error(y[p.tracked], p.reference), stats=stats,
             warm={"x": np.array(sol["x"]).ravel(), "lam_x": np.array(sol["lam_x"]).ravel(),
                   "lam_g": np.array(sol["lam_g"]).ravel()})
 

@@ -14,11 +14,17 @@ from ..plant.protocol import PreparedRig, prepare
 
 @dataclass
 class TrackingProblem:
-    """Track r[k] (m, relative to the remnant, k = 0..N) with DAC inputs u[0..N-1] held
-    over each sample, from the state after the magnetization protocol.
+    """Track r (m, relative to the remnant, sampled at t = 0, dt, ...) with DAC inputs
+    held over each sample, from the state after the magnetization protocol.
 
-    Weights per the config's ``ocp.weights``; bounds: DAC range, |i| <= current_peak,
-    and optionally the rms current over the horizon within the coil rating."""
+    The drive may start ``lead_in`` samples before t = 0: the reference is not tracked
+    there, so the rod can be brought up to the reference's initial velocity (a sine
+    starts at full slope, which no bounded input follows from rest). Samples k = 0..N
+    of the drive are at t = (k - lead_in) dt; inputs u[0..N-1].
+
+    Weights per the config's ``ocp.weights`` (Rd on the input's change from sample to
+    sample); bounds: DAC range, |i| <= current_peak, and optionally the rms current over
+    the drive within the coil rating."""
 
     actuator: Actuator
     prepared: PreparedRig
@@ -30,10 +36,12 @@ class TrackingProblem:
     u_max: float
     current_peak: float
     current_rms: float | None
+    Rd: float = 0.0
+    lead_in: int = 0
 
     @property
     def N(self) -> int:
-        return self.reference.size - 1
+        return self.lead_in + self.reference.size - 1
 
     @property
     def dt(self) -> float:
@@ -41,7 +49,17 @@ class TrackingProblem:
 
     @property
     def t(self) -> np.ndarray:
-        return self.dt * np.arange(self.N + 1)
+        return self.dt * (np.arange(self.N + 1) - self.lead_in)
+
+    @property
+    def reference_full(self) -> np.ndarray:
+        """The reference on the drive's samples, NaN over the lead-in."""
+        return np.concatenate([np.full(self.lead_in, np.nan), self.reference])
+
+    @property
+    def tracked(self) -> np.ndarray:
+        """Mask of the drive's samples where the reference is tracked (t >= 0)."""
+        return np.arange(self.N + 1) >= self.lead_in
 
 
 def sine_reference(freq: float, amplitude: float, periods: float, dt: float) -> np.ndarray:
@@ -68,12 +86,14 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
         raise InputError(f"--periods: the horizon must span at least 2 samples of "
                          f"{act.dt:g} s")
     rating = cfg.coil.current_rating_A_rms
+    lead = int(round(o.reference.lead_in_s / act.dt))
     return TrackingProblem(
         actuator=act, prepared=prepare(act), reference=np.asarray(reference, float),
         frequency_Hz=freq, Q=o.weights.Q_per_m2_s, R=o.weights.R_per_V2_s,
         P=o.weights.P_per_m2, u_max=cfg.rig.dac.range_V,
         current_peak=o.current_peak_A or math.sqrt(2) * rating,
-        current_rms=rating if o.rms_current_bound else None)
+        current_rms=rating if o.rms_current_bound else None,
+        Rd=o.weights.Rd_per_V2_s, lead_in=lead)
 
 
 def percent_rms_error(y: np.ndarray, r: np.ndarray) -> float:
