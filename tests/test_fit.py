@@ -2,8 +2,9 @@
 without noise, within the intervals with noise), the identifiability report, clean
 errors for unusable data, and a fitted config that every command can load.
 
-Small grid (4 x 8), one substep (the field-driven model then needs no field between
-samples and is the plant given the current), short recordings."""
+Small grid (4 x 8), short recordings, the default two substeps (with a voltage the fit
+model solves the field inside each sample from the flux balance, as the plant does, and
+is the plant given the current; without one it interpolates)."""
 import subprocess
 import sys
 from pathlib import Path
@@ -21,8 +22,7 @@ from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.protocol import run_drive
 
 HOCP = [sys.executable, "-m", "hysteresis_ocp.cli.main"]
-QUICK = {"material": {"grid": {"n_coercive": 4, "n_interaction": 8}},
-         "numerics": {"substeps": 1}}
+QUICK = {"material": {"grid": {"n_coercive": 4, "n_interaction": 8}}}
 SMOOTH = ["force.a1_N_per_A_m", "material.coercive.median_A_per_m",
           "structure.lumped.damping_N_s_per_m"]
 DRIVES = [(300, 1.113, 3), (500, 1.767, 3)]        # Hz, DAC V (60 um loops), periods
@@ -192,7 +192,7 @@ def cli_case(tmp_path_factory):
     d = tmp_path_factory.mktemp("fitcli")
     (d / "quick.yaml").write_text(
         f"extends: {CONFIGS / 'oty77.yaml'}\nname: quick\n"
-        "material: {grid: {n_coercive: 4, n_interaction: 8}}\nnumerics: {substeps: 1}\n"
+        "material: {grid: {n_coercive: 4, n_interaction: 8}}\n"
         "rig: {noise: {displacement_V_rms: 0.004, current_V_rms: 0.001, seed: 3}}\n")
     (d / "start.yaml").write_text("extends: quick.yaml\nforce: {a1_N_per_A_m: 85.0}\n")
     proc = hocp("simulate", "--plant", "quick.yaml", "--freq", "500", "--amplitude", "1.767",

@@ -120,7 +120,7 @@ class Problem:
         for k, (r, c) in enumerate(zip(self.recs, cs)):
             off = q[self.n_p + k] * OFFSET_SCALE
             if jacobian:
-                y, rV, Jy, JV = self.model.jacobian(c, r.data, Ds[k])
+                y, rV, Jy, JV = self.model.jacobian(c, r.data, Ds[k], r.mask_V is not None)
                 Jy_q = np.zeros((y.size, self.n_q))
                 Jy_q[:, :self.n_p] = Jy
                 Jy_q[:, self.n_p + k] = OFFSET_SCALE
@@ -128,7 +128,7 @@ class Problem:
                 JV_q[:, :self.n_p] = JV
                 out.append((y + off, rV, Jy_q, JV_q))
             else:
-                y, rV = self.model.simulate(c, r.data)
+                y, rV = self.model.simulate(c, r.data, r.mask_V is not None)
                 out.append((y + off, rV))
         self.evaluations += 1
         return out

@@ -112,6 +112,8 @@ def protocol_peak_field(cfg: ActuatorConfig) -> float | None:
 
 
 _START = {"virgin": 0.5, "positive": 1.0, "negative": 0.0}
+NEWTON_ITERATIONS = 8
+CHUNK = 50              # samples per call of the compiled simulation
 
 
 class FieldDrivenModel:
@@ -140,7 +142,7 @@ class FieldDrivenModel:
         self.layout = Layout(self.n, self.nz)
         self.compiled = compiled
         self._kernel = self._kernel_function()
-        self._step = self._step_function()
+        self._steps = {}
         self._functions = {}
 
     # --- constants ------------------------------------------------------------------
@@ -213,9 +215,31 @@ class FieldDrivenModel:
         Phi = ca.reshape(c[L["Phi"]], self.nz, self.nz)
         return hem_update, (lambda M: magnetostrictive_force(M, fcfg)), coil, Phi
 
-    def _step_function(self) -> ca.Function:
+    def _newton_function(self) -> ca.Function:
+        """(x, M, H_start, v_mean, H_guess, c) -> H: the end-of-substep field that zeroes
+        the coil's flux-balance residual (the plant's implicit coil step, here by
+        NEWTON_ITERATIONS plain Newton steps from the interpolated guess, which is within
+        a few A/m; derivatives follow the iterations)."""
+        n, h = self.n, self.h
+        x, M, H0, v, Hg = (ca.MX.sym(k, n if k == "x" else 1) for k in ("x", "M", "H0", "v", "Hg"))
+        c, H = ca.MX.sym("c", self.layout.size), ca.MX.sym("H")
+        hem_update, _, coil, _ = self._parts(c)
+        _, M_new = hem_update(x, H, h)
+        r = coil.flux_residual(coil.flux(H0, M), coil.current(H0), v, h, H, M_new)
+        p = ca.vertcat(x, M, H0, v, c)
+        g = ca.Function("fit_flux_residual", [H, p], [r])
+        rf = ca.rootfinder("fit_substep_root", "fast_newton", g,
+                           {"max_iter": NEWTON_ITERATIONS, "abstol": 1e-9})
+        return ca.Function("fit_substep_field", [x, M, H0, v, Hg, c], [rf(Hg, p)])
+
+    def _step_function(self, solve: bool) -> ca.Function:
         """(s, d, c) -> (s', out) for one rig sample; s = [x; M; z],
-        d = [i_k, current at each substep end, v_mean of each substep] (A, A, V), out = [y_meas at k+1, voltage residual]."""
+        d = [i_k, current at each substep end, v_mean of each substep] (A, A, V),
+        out = [y_meas at k+1, voltage residual].
+
+        With ``solve`` (a voltage is recorded and there are substeps), the fields inside
+        the sample come from the flux balance, as in the plant, and only the end of the
+        sample is pinned to the recorded current; otherwise they are interpolated."""
         n, nz, m, h = self.n, self.nz, self.m, self.h
         L = self.layout
         s = ca.MX.sym("s", n + 1 + nz)
@@ -223,10 +247,13 @@ class FieldDrivenModel:
         c = ca.MX.sym("c", L.size)
         hem_update, force, coil, Phi = self._parts(c)
         G0, G1 = c[L["G0"]], c[L["G1"]]
+        newton = self._newton_function() if solve and m > 1 else None
         x, M, z = s[:n], s[n], s[n + 1:]
         H_prev, r = coil.field(d[0]), 0
         for j in range(1, m + 1):
             H = coil.field(d[j])
+            if newton is not None and j < m:
+                H = newton(x, M, H_prev, d[m + j], H, c)
             x, M_new = hem_update(x, H, h)
             z = ca.mtimes(Phi, z) + G0 * force(M) + G1 * force(M_new)
             r += coil.flux_residual(coil.flux(H_prev, M), coil.current(H_prev), d[m + j], h,
@@ -249,33 +276,88 @@ class FieldDrivenModel:
         z0 = c[L["z_static"]] * force(M0)
         return ca.vertcat(x0, M0, z0)
 
-    def _function(self, N: int, ndir: int) -> ca.Function:
-        key = (N, ndir)
+    def _step(self, solve: bool) -> ca.Function:
+        solve = solve and self.m > 1
+        if solve not in self._steps:
+            self._steps[solve] = self._step_function(solve)
+        return self._steps[solve]
+
+    def _compiled(self, f: ca.Function) -> ca.Function:
+        return compile_function(f) if self.compiled else f
+
+    def _start_function(self, ndir: int) -> ca.Function:
+        """(c, D, i0) -> (s0, y0[, ds0, dy0]): the state and measured displacement at
+        sample 0 and their derivatives along D."""
+        key = ("start", ndir)
         if key not in self._functions:
-            c = ca.MX.sym("c", self.layout.size)
+            c, i0 = ca.MX.sym("c", self.layout.size), ca.MX.sym("i0")
             D = ca.MX.sym("D", self.layout.size, max(ndir, 1))
-            data = ca.MX.sym("data", 1 + 2 * self.m, N)
-            s0 = self._initial(c, data[0, 0])
-            _, out = self._step.mapaccum(N)(s0, data, ca.repmat(c, 1, N))
+            s0 = self._initial(c, i0)
             y0 = self._measured(s0[self.n + 1:])
-            y = ca.vertcat(0, (out[0, :] - y0).T)
-            rV = out[1, :].T
-            outs = [y, rV]
-            if ndir:
-                outs += [ca.jtimes(y, c, D), ca.jtimes(rV, c, D)]
-            f = ca.Function(f"fit_sim_{N}_{ndir}", [c, D, data], outs)
-            self._functions[key] = compile_function(f) if self.compiled else f
+            outs = [s0, y0] + ([ca.jtimes(s0, c, D), ca.jtimes(y0, c, D)] if ndir else [])
+            f = ca.Function(f"fit_start_{ndir}", [c, D, i0], outs)
+            self._functions[key] = self._compiled(f)
         return self._functions[key]
 
-    def simulate(self, c, data):
-        f = self._function(data.shape[1], 0)
-        y, rV = f(c, np.zeros((self.layout.size, 1)), data)
-        return np.array(y).ravel(), np.array(rV).ravel()
+    def _chunk_function(self, ndir: int, solve: bool) -> ca.Function:
+        """(c, D, s, ds, data[CHUNK]) -> (s', y, rV[, ds', Jy, JV]): CHUNK samples from
+        state s (with derivative ds along D); one compiled Function serves recordings of
+        any length."""
+        key = ("chunk", ndir, solve and self.m > 1)
+        if key not in self._functions:
+            ns = self.n + 1 + self.nz
+            c, s0 = ca.MX.sym("c", self.layout.size), ca.MX.sym("s", ns)
+            D = ca.MX.sym("D", self.layout.size, max(ndir, 1))
+            dS = ca.MX.sym("dS", ns, max(ndir, 1))
+            data = ca.MX.sym("data", 1 + 2 * self.m, CHUNK)
+            S, out = self._step(solve).mapaccum(CHUNK)(s0, data, ca.repmat(c, 1, CHUNK))
+            s_end, y, rV = S[:, -1], out[0, :].T, out[1, :].T
+            outs = [s_end, y, rV]
+            if ndir:
+                arg, dirs = ca.vertcat(c, s0), ca.vertcat(D, dS)
+                outs += [ca.jtimes(e, arg, dirs) for e in (s_end, y, rV)]
+            f = ca.Function(f"fit_chunk_{ndir}_{int(key[2])}", [c, D, s0, dS, data], outs)
+            self._functions[key] = self._compiled(f)
+        return self._functions[key]
 
-    def jacobian(self, c, data, D):
-        f = self._function(data.shape[1], D.shape[1])
-        y, rV, Jy, JV = f(c, D, data)
-        return (np.array(y).ravel(), np.array(rV).ravel(), np.array(Jy), np.array(JV))
+    def _run(self, c, data, D, solve: bool):
+        """y (N + 1, relative to sample 0), rV (N) and, with directions D, their
+        derivatives, chunk by chunk (the last chunk padded by repeating its last sample)."""
+        N = data.shape[1]
+        ndir = 0 if D is None else D.shape[1]
+        Dm = np.zeros((self.layout.size, 1)) if D is None else D
+        start, chunk = self._start_function(ndir), self._chunk_function(ndir, solve)
+        first = start(c, Dm, data[0, 0])
+        s, y0 = first[0], float(first[1])
+        dS = first[2] if ndir else np.zeros((s.numel(), 1))
+        parts = []
+        for a in range(0, N, CHUNK):
+            block = data[:, a:a + CHUNK]
+            n = block.shape[1]
+            if n < CHUNK:
+                block = np.hstack([block, np.repeat(block[:, -1:], CHUNK - n, axis=1)])
+            out = chunk(c, Dm, s, dS, block)
+            s = out[0]
+            if ndir:
+                dS = out[3]
+            parts.append([np.array(o)[:n] for o in [*out[1:3], *(out[4:6] if ndir else [])]])
+        y = np.concatenate([[0.0]] + [p[0].ravel() for p in parts]) - np.r_[0.0, np.full(N, y0)]
+        rV = np.concatenate([p[1].ravel() for p in parts])
+        if not ndir:
+            return y, rV
+        dy0 = np.array(first[3]).reshape(1, -1)
+        Jy = np.vstack([np.zeros((1, ndir))] + [p[2] for p in parts])
+        Jy[1:] -= dy0
+        JV = np.vstack([p[3] for p in parts])
+        return y, rV, Jy, JV
+
+    def simulate(self, c, data, solve: bool = False):
+        """(y, rV) of one recording's data matrix (see ``model_data``) with constants c."""
+        return self._run(c, data, None, solve)
+
+    def jacobian(self, c, data, D, solve: bool = False):
+        """(y, rV, dy/dc D, drV/dc D)."""
+        return self._run(c, data, np.asarray(D, float), solve)
 
 
 def substep_currents(i: np.ndarray, m: int) -> np.ndarray:
