@@ -15,7 +15,7 @@ import numpy as np
 
 from hysteresis_ocp.config import load_config
 from hysteresis_ocp.control.design import linearize
-from hysteresis_ocp.ocp.problem import percent_rms_error
+from hysteresis_ocp.metrics import percent_rms_error
 from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.protocol import prepare, run_drive
 

@@ -228,6 +228,9 @@ class OCP(Section):
     """The offline optimal tracking problem (Section 4.2)."""
 
     input: Literal["voltage", "field"] = "voltage"
+    output: Literal["displacement", "measurement"] = Field(
+        "displacement", description="tracked output: the rod's true displacement, or the "
+        "displacement the sensor chain reports (probe and signal amplifier lag it)")
     reference: Reference = Reference()
     weights: Weights = Weights()
     current_peak_A: Optional[Pos] = Field(None, description="bound on |i|; default "

@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from ..ocp.problem import percent_rms_error
+from ..metrics import percent_rms_error
 from ..plant.actuator import OUTPUTS, Actuator
 from ..plant.protocol import PreparedRig, prepare
 from .pi import ZERO, PIGains

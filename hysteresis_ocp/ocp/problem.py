@@ -8,6 +8,7 @@ import numpy as np
 
 from ..config.schema import ActuatorConfig
 from ..errors import InputError, check_frequency
+from ..metrics import percent_rms_error  # noqa: F401  (part of this module's API)
 from ..plant import Actuator
 from ..plant.protocol import PreparedRig, prepare
 
@@ -38,6 +39,21 @@ class TrackingProblem:
     current_rms: float | None
     Rd: float = 0.0
     lead_in: int = 0
+    output: str = "displacement"
+
+    @property
+    def C_out(self) -> np.ndarray:
+        """Row of the tracked output on the structure and sensor states: the true
+        displacement, or what the rig's sensor chain reports (lagging it)."""
+        act = self.actuator
+        return act.C_y if self.output == "displacement" else act.C_meas
+
+    @property
+    def y_offset(self) -> float:
+        """The tracked output at the start of the drive, subtracted (Section 5)."""
+        if not self.actuator.cfg.protocol.subtract_remnant:
+            return 0.0
+        return float((self.C_out @ self.prepared.state[self.actuator.layout.z]).item())
 
     @property
     def N(self) -> int:
@@ -93,10 +109,5 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
         P=o.weights.P_per_m2, u_max=cfg.rig.dac.range_V,
         current_peak=o.current_peak_A or math.sqrt(2) * rating,
         current_rms=rating if o.rms_current_bound else None,
-        Rd=o.weights.Rd_per_V2_s, lead_in=lead)
+        Rd=o.weights.Rd_per_V2_s, lead_in=lead, output=o.output)
 
-
-def percent_rms_error(y: np.ndarray, r: np.ndarray) -> float:
-    """Eq. (35) with the square root: 100 sqrt(mean(e^2)) / (max y - min y)."""
-    e = np.asarray(y) - np.asarray(r)
-    return float(100 * np.sqrt(np.mean(e**2)) / np.ptp(y))

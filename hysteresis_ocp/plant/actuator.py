@@ -95,6 +95,8 @@ class Actuator:
         self.Phi, self.G0, self.G1 = foh_discretize(self.mech, self.h)
         self.C_y = np.hstack([self.structure.C, np.zeros((1, self.sensor.n))])
         self.C_v = self.mech.C
+        # what the rig reports as displacement (noise-free, unquantized): the sensor lags
+        self.C_meas = chain.displacement_from_adc(self.C_v, cfg.rig)
 
     # --- state ---------------------------------------------------------------------------
     @staticmethod
@@ -150,16 +152,24 @@ class Actuator:
                                                     self.newton_iterations)
         return self._advance(s, v_end, v_mean, H_new, x_new, M_new), v_mean
 
-    def substep_given_field(self, s, u_held, H_new):
-        """(state after one substep, flux residual) for a trial end-of-substep field.
+    def substep_given_field(self, s, u_held, H_new, M_new=None):
+        """(state after one substep, residuals) for a trial end-of-substep field.
 
-        The optimizer imposes residual = 0 as a constraint instead of solving for H_new:
-        the same equations as the simulator's step, without its inner iteration."""
+        The optimizer imposes residuals = 0 as constraints instead of solving for H_new:
+        the same equations as the simulator's step, without its inner iteration. The
+        residual is the flux balance; with a trial magnetization M_new as well, it is
+        (flux balance, M_new minus the HEM's magnetization), and the rest of the step
+        sees M only through M_new, which keeps the optimizer's Jacobian sparse (the
+        structure then couples to one variable, not to every moment fraction)."""
         L, h = self.layout, self.h
         v_end, v_mean = chain.amplifier_step(s[L.v_amp], u_held, self.cfg.rig.amplifier, h)
-        x_new, M_new, _ = self.hem.update(s[L.x], H_new, h)
+        x_new, M_hem, _ = self.hem.update(s[L.x], H_new, h)
+        if M_new is None:
+            r = self.coil.flux_residual(s[L.lam], s[L.i], v_mean, h, H_new, M_hem)
+            return self._advance(s, v_end, v_mean, H_new, x_new, M_hem), r
         r = self.coil.flux_residual(s[L.lam], s[L.i], v_mean, h, H_new, M_new)
-        return self._advance(s, v_end, v_mean, H_new, x_new, M_new), r
+        return (self._advance(s, v_end, v_mean, H_new, x_new, M_new),
+                ca.vertcat(r, M_new - M_hem))
 
     def _advance(self, s, v_end, v_mean, H_new, x_new, M_new):
         """The explicit part of a substep, given the end-of-substep field and HEM state."""
