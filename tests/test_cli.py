@@ -145,16 +145,20 @@ def test_solve_writes_control_files(tmp_path):
     proc = hocp("solve", "--config", str(cfg), "--freq", "1000", "--periods", "0.5",
                 "--amplitude", "10", "--out", str(out), "--quiet")
     summary = json.loads((out / "summary.json").read_text())
-    assert (proc.returncode == 0) == summary["success"], proc.stderr
+    assert proc.returncode == 0 and summary["success"], proc.stderr
+    assert summary["percent_rms_error_predicted"] < 0.1
     assert {p.name for p in out.iterdir()} == {".hocp-results", "control.csv", "control.mat", "summary.json",
                                                 "solve.png"}
     assert [s["width_A_per_m"] for s in summary["continuation"]] == [10000.0, 3000.0, 1000.0]
     rows = list(csv.DictReader(open(out / "control.csv")))
-    assert len(rows) == 6 and abs(float(rows[0]["r_m"])) < 1e-12
+    lead = summary["lead_in_samples"]
+    assert lead == 5 and len(rows) == lead + 6                 # 0.5 ms lead-in, then 6 samples
+    assert all(r["r_m"] == "nan" for r in rows[:lead])         # no reference over the lead-in
+    assert float(rows[lead]["t_s"]) == 0 and abs(float(rows[lead]["r_m"])) < 1e-12
     assert max(abs(float(r["V_dac_V"])) for r in rows[:-1]) <= 10.0
     import scipy.io
     mat = scipy.io.loadmat(out / "control.mat")
-    assert mat["V_dac_V"].size == 5 and mat["Ts_s"].item() == pytest.approx(1e-4)
+    assert mat["V_dac_V"].size == lead + 5 and mat["Ts_s"].item() == pytest.approx(1e-4)
 
 
 def test_force_never_replaces_a_folder_hocp_did_not_write(quick_config, tmp_path):
@@ -183,6 +187,8 @@ def test_simulate_degenerate_drives(quick_config, args, fragments, tmp_path):
 @pytest.mark.parametrize("extra, fragments", [
     ("ocp: {ipopt: {options: {no_such_option: 1}}}\n", ["ocp.ipopt.options", "IPOPT"]),
     ("material: {smoothing_width_A_per_m: null}\n", ["smoothing_width_A_per_m", "smoothed"]),
+    ("ocp: {weights: {R_per_V2_s: -1.0e-6}}\n", ["ocp.weights.R_per_V2_s", "greater than or equal to 0"]),
+    ("ocp: {reference: {lead_in_s: -1.0e-3}}\n", ["ocp.reference.lead_in_s", "greater than or equal to 0"]),
 ])
 def test_solve_config_errors_are_clean(quick_config, tmp_path, extra, fragments):
     cfg = tmp_path / "c.yaml"

@@ -31,11 +31,14 @@ def test_assembled_derivatives_match_automatic_ones():
 def test_warm_start_reproduces_the_solution_in_few_iterations():
     cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8},
                             "smoothing_width_A_per_m": 10000.0},
-                  protocol={"magnetization": None}, numerics={"substeps": 1})
+                  protocol={"magnetization": None}, numerics={"substeps": 1},
+                  # an input weight that makes the minimizer unique well beyond IPOPT's
+                  # tolerance (at the default 1e-6, lead-in inputs are nearly free)
+                  ocp={"weights": {"R_per_V2_s": 1e-3}, "ipopt": {"tol": 1e-11}})
     first = MultipleShooting(tracking_problem(cfg, 1000, periods=1))
     cold = first.solve()
     again = MultipleShooting(tracking_problem(cfg, 1000, periods=1), scale_like=first)
     warm = again.solve(warm=cold)
     assert cold.success and warm.success
-    assert warm.iterations <= 3 < cold.iterations
+    assert warm.iterations <= 5 and 4 * warm.iterations < cold.iterations, (warm.iterations, cold.iterations)
     assert np.max(np.abs(warm.u - cold.u)) <= 1e-5 * np.max(np.abs(cold.u))

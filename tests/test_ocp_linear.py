@@ -8,27 +8,30 @@ from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.plant import Actuator
 
 
-@pytest.fixture(scope="module")
-def linear_solution():
+@pytest.fixture(scope="module", params=[0.0, 5e-4], ids=["no-lead-in", "lead-in"])
+def linear_solution(request):
     cfg = variant(material={"kernel": "reversible", "grid": {"n_coercive": 1, "n_interaction": 2}},
                   numerics={"substeps": 1}, protocol={"magnetization": None},
-                  ocp={"rms_current_bound": False, "ipopt": {"tol": 1e-12}})
+                  ocp={"rms_current_bound": False, "ipopt": {"tol": 1e-12},
+                       "reference": {"lead_in_s": request.param}})
     act = Actuator(cfg, quantize=False)
     problem = tracking_problem(cfg, 1000, amplitude=10e-6, periods=4, actuator=act)
     return act, problem, MultipleShooting(problem).solve()
 
 
 def lq_by_least_squares(act, problem):
-    """min 1/2 dt sum Q (y - r)^2 + R u^2 with y = y_free + G u, G from an impulse."""
+    """min 1/2 dt sum Q (y - r)^2 + R u^2 with y = y_free + G u, G from an impulse; no
+    tracking over the lead-in."""
     N, s0 = problem.N, problem.prepared.state
     free = act.simulate(np.zeros(N), s0=s0)["y"][1:]
     impulse = act.simulate(np.r_[1.0, np.zeros(N - 1)], s0=s0)["y"][1:] - free
     G = np.zeros((N, N))
     for j in range(N):
         G[j:, j] = impulse[:N - j]
-    r = problem.reference[1:] + problem.prepared.y_remnant
+    r = np.nan_to_num(problem.reference_full[1:]) + problem.prepared.y_remnant
     q, rho = np.sqrt(problem.Q * problem.dt), np.sqrt(problem.R * problem.dt)
-    A = np.vstack([q * G, rho * np.eye(N)])
+    q = q * problem.tracked[1:]
+    A = np.vstack([q[:, None] * G, rho * np.eye(N)])
     b = np.concatenate([q * (r - free), np.zeros(N)])
     return np.linalg.lstsq(A, b, rcond=None)[0]
 
@@ -38,7 +41,11 @@ def test_linear_limit_equals_lq_solution(linear_solution):
     assert res.success, res.status
     u_lq = lq_by_least_squares(act, problem)
     assert np.max(np.abs(u_lq)) < problem.u_max          # bounds inactive: a pure LQ problem
-    assert np.max(np.abs(res.u - u_lq)) <= 1e-6 * np.max(np.abs(u_lq))   # measured 1.8e-9
+    lead, scale = problem.lead_in, np.max(np.abs(u_lq))
+    # measured 1.8e-9 without a lead-in, 5e-8 after one
+    assert np.max(np.abs(res.u[lead:] - u_lq[lead:])) <= 1e-6 * scale
+    # lead-in inputs act on the cost only through later samples: weakly determined (4e-6)
+    assert np.max(np.abs(res.u[:lead] - u_lq[:lead]), initial=0) <= 2e-5 * scale
 
 
 def test_predicted_displacement_is_what_the_simulator_does(linear_solution):

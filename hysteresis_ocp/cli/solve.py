@@ -1,5 +1,5 @@
 """``hocp solve``: the optimal open-loop DAC voltage that makes the design model track a
-sine (direct multiple shooting with IPOPT, continuation in the kernel smoothing)."""
+sine (direct multiple shooting with IPOPT; optional continuation in the kernel smoothing)."""
 from __future__ import annotations
 
 import sys
@@ -17,10 +17,12 @@ from .common import add_output_options
 HELP = """Optimal open-loop tracking (paper Section 4.2, eqs. 27-28) on the design config:
 the DAC voltage, held over each 10 kHz sample, that makes the predicted displacement
 track A sin(2 pi f t) after the magnetization protocol, within the DAC range, the
-current bound and the coil's rms rating. Writes control.csv (t, DAC voltage, current,
-field, predicted displacement, reference), summary.json (config, solver status,
+current bound and the coil's rms rating. The drive starts ocp.reference.lead_in_s before
+the reference (rows with t < 0, reference empty). Writes control.csv (t, DAC voltage,
+current, field, predicted displacement, reference), summary.json (config, solver status,
 iterations, cost, times, percent RMS error by eq. 35 with the square root), control.mat
-and solve.png. Exits with 1 if IPOPT does not converge (summary.json says so)."""
+and solve.png. Exits with 1 if IPOPT does not converge, or if the predicted error is
+above ocp.acceptable_error_percent (summary.json says so)."""
 
 
 def add_parser(sub) -> None:
@@ -63,6 +65,7 @@ def run(args) -> int:
 
     out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress)
     r = out.result
+    problem = out.transcription.problem
     with folder as d:
         io.write_csv(d / "control.csv", {"t_s": r.t, "V_dac_V": np.append(r.u, np.nan),
                                           "i_A": r.i, "H_A_per_m": r.H, "y_pred_m": r.y,
@@ -71,8 +74,11 @@ def run(args) -> int:
                                              "H_A_per_m": r.H, "y_pred_m": r.y,
                                              "r_m": r.reference, "Ts_s": 1 / cfg.rig.sample_rate_Hz})
         io.write_json(d / "summary.json", {
-            "success": r.success, "status": r.status, "method": r.method,
-            "input": "voltage", "frequency_Hz": args.freq, "samples": int(r.u.size),
+            "success": r.usable, "ipopt_success": r.success, "status": r.status,
+            "reference_achieved": r.reference_achieved, "method": r.method,
+            "input": "voltage", "output": problem.output, "frequency_Hz": args.freq,
+            "samples": int(r.u.size), "lead_in_samples": problem.lead_in,
+            "variables": int(out.transcription.w0.size),
             "iterations": r.iterations, "cost": r.cost,
             "percent_rms_error_predicted": r.percent_rms_error,
             "build_s": r.build_s, "solve_s": r.solve_s,
@@ -86,13 +92,25 @@ def run(args) -> int:
             ("reference", r.reference * 1e6, "µm"), ("predicted", r.y * 1e6, "µm"),
             ("error", (r.y - r.reference) * 1e6, "µm"), ("DAC", np.append(r.u, r.u[-1]), "V"),
             ("current", r.i, "A")],
-            f"{cfg.name}: {args.freq:g} Hz, {'converged' if r.success else 'NOT CONVERGED'}")
+            f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
     if not r.success:
         print(f"hocp solve: IPOPT did not converge ({r.status}); results in {folder.path} "
               "are marked failed", file=sys.stderr)
+        return 1
+    if not r.reference_achieved:
+        print(f"hocp solve: IPOPT converged, but the predicted error {r.percent_rms_error:.3g} % "
+              f"is above ocp.acceptable_error_percent {cfg.ocp.acceptable_error_percent:g} %: "
+              "the reference is beyond what the actuator does within its bounds (stroke, "
+              f"current, DAC range); results in {folder.path} are marked failed", file=sys.stderr)
         return 1
     if not args.quiet:
         print(f"wrote {folder.path}/: control.csv, control.mat, summary.json, solve.png "
               f"(predicted error {r.percent_rms_error:.4f} %, {r.iterations} iterations, "
               f"{time.perf_counter() - t_start:.1f} s)")
     return 0
+
+
+def _verdict(r) -> str:
+    if not r.success:
+        return f"NOT CONVERGED ({r.status})"
+    return "converged" if r.reference_achieved else "converged, reference NOT achieved"

@@ -212,8 +212,9 @@ class Weights(Section):
 class Reference(Section):
     amplitude_m: Pos = Field(30e-6, description="sine amplitude of the reference, m")
     periods: Pos = Field(4.25, description="horizon in reference periods")
-    lead_in_s: NonNeg = Field(0.0, description="the drive starts this long before the "
-                              "reference, untracked, s (rounded to samples)")
+    lead_in_s: NonNeg = Field(5e-4, description="the drive starts this long before the "
+                              "reference, untracked, s (rounded to samples); a sine "
+                              "starts at full slope, which no bounded input follows from rest")
 
 
 class Ipopt(Section):
@@ -238,8 +239,13 @@ class OCP(Section):
     rms_current_bound: bool = Field(True, description="keep the current's rms over the "
                                     "horizon within the coil rating")
     continuation_widths_A_per_m: list[Pos] = Field(
-        [10e3, 5e3, 3e3, 2e3], description="wider design-kernel switching widths solved "
-        "first, each warm-starting the next, before the config's own width")
+        [], description="wider design-kernel switching widths solved first, each "
+        "warm-starting the next, before the config's own width (for kernels sharper than "
+        "a cold start can take; the 1 kA/m default needs none)")
+    acceptable_error_percent: Pos = Field(
+        1.0, description="a converged solve whose predicted percent RMS error (35) is above "
+        "this did not achieve the reference (beyond the actuator's stroke or bandwidth "
+        "within the bounds): reported as failed")
     ipopt: Ipopt = Ipopt()
 
 

@@ -8,7 +8,7 @@ fields and magnetizations (the simulator's own equations,
 HEM's magnetization: the simulator's implicit coil solve becomes a constraint, not an
 inner iteration. Lifting M matters for speed: the structure then depends on one variable
 per substep instead of every moment fraction, which keeps the KKT factorization sparse
-(8x less time per IPOPT iteration on the rod model).
+(17x less factorization time per IPOPT iteration on the rod model at 1 kHz).
 
 Derivatives exploit the stage structure. One SX stage function c(s[k], v[k]) has its
 Jacobian and the Hessian of lam' c built symbolically (sparse: each moment fraction
@@ -72,8 +72,10 @@ class MultipleShooting:
         probe = run_drive(act, 0.5 * np.sin(w * act.dt * k), p.prepared)
         gain = _harmonic(probe["y"][1:], w, act.dt * (k + 1)) / 0.5
         amp = np.max(np.abs(r))
+        # within the current bound, so that the guess stays where the model is valid
+        u_amp = min(amp / abs(gain), 0.9 * p.current_peak * 0.5 / np.max(np.abs(probe["i"])))
         phase = w * act.dt * (k - p.lead_in) - np.angle(gain)
-        u = np.clip(amp / abs(gain) * np.sin(phase), -p.u_max, p.u_max)
+        u = np.clip(u_amp * np.sin(phase), -p.u_max, p.u_max)
         sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
         S = sim.states
         Hk = act.coil.field(S[act.layout.i])
@@ -177,6 +179,9 @@ class MultipleShooting:
                                    [p.current_rms ** 2] if extra else np.zeros(0)])
         lb, ub = -np.inf * np.ones((nv, N)), np.inf * np.ones((nv, N))
         lb[0], ub[0] = -p.u_max, p.u_max
+        # substep fields within the current bound too (where the reduced HEM is valid)
+        lb[1:1 + m] = float(act.coil.field(-p.current_peak)) / FIELD_SCALE
+        ub[1:1 + m] = float(act.coil.field(p.current_peak)) / FIELD_SCALE
         i_row = head + act.layout.i
         lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
         ub[i_row] = p.current_peak / self.s_scale[act.layout.i]
@@ -226,12 +231,14 @@ class MultipleShooting:
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
         y0 = (p.C_out @ s0[act.layout.z]).item()
         y = np.concatenate([[y0], Y.ravel()]) - p.y_offset
+        error = percent_rms_error(y[p.tracked], p.reference)
         return OCPResult(
             t=p.t, u=U.ravel(), i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
             status=stats["return_status"], success=bool(stats["success"]),
             iterations=int(stats["iter_count"]), cost=float(sol["f"]) * self.J_scale,
             build_s=self.build_s, solve_s=solve_s,
-            percent_rms_error=percent_rms_error(y[p.tracked], p.reference), stats=stats,
+            percent_rms_error=error,
+            reference_achieved=error <= act.cfg.ocp.acceptable_error_percent, stats=stats,
             warm={"x": np.array(sol["x"]).ravel(), "lam_x": np.array(sol["lam_x"]).ravel(),
                   "lam_g": np.array(sol["lam_g"]).ravel()})
 

@@ -10,8 +10,10 @@ import numpy as np
 class OCPResult:
     """Solution of a tracking problem (SI units; u[k] is held over (t[k], t[k+1]]).
 
-    ``success`` is IPOPT's own verdict; ``status`` its return status. A result whose
-    success is False must not be used as a control."""
+    t starts at minus the lead-in (the reference is NaN there). ``success`` is IPOPT's
+    own verdict, ``status`` its return status; ``reference_achieved`` adds that the
+    predicted error is within ``ocp.acceptable_error_percent``. A result that is not
+    ``usable`` must not be used as a control."""
 
     t: np.ndarray
     u: np.ndarray              # DAC volts, N values
@@ -26,6 +28,11 @@ class OCPResult:
     build_s: float
     solve_s: float
     percent_rms_error: float
+    reference_achieved: bool = True
     method: str = "direct multiple shooting (IPOPT)"
     stats: dict = field(default_factory=dict, repr=False)
     warm: dict = field(default_factory=dict, repr=False)   # primal/dual for warm starts
+
+    @property
+    def usable(self) -> bool:
+        return self.success and self.reference_achieved

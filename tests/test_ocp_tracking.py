@@ -1,0 +1,102 @@
+"""The direct solver on the hysteretic design model: it tracks, respects its bounds, is
+locally optimal, and says so when a reference is out of the actuator's reach."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import CONFIGS, variant
+from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
+from hysteresis_ocp.plant import Actuator
+from test_cli import hocp
+
+SMALL = {"material": {"grid": {"n_coercive": 2, "n_interaction": 8}},
+         "protocol": {"magnetization": None}}
+
+
+def cost_by_simulation(problem, act, u):
+    """The discretized cost (27), evaluated independently of the NLP: simulate the design
+    model with u and sum the terms."""
+    sim = act.simulate(u, s0=problem.prepared.state, keep_states=True)
+    y = (problem.C_out @ sim.states[act.layout.z]).ravel() - problem.y_offset
+    e = np.where(problem.tracked, y - np.nan_to_num(problem.reference_full), 0.0)[1:]
+    i = sim.states[act.layout.i]
+    J = 0.5 * problem.dt * (problem.Q * np.sum(e**2) + problem.R * np.sum(u**2)
+                            + problem.Rd * np.sum(np.diff(u)**2)) + 0.5 * problem.P * e[-1]**2
+    feasible = (np.max(np.abs(i)) <= problem.current_peak
+                and np.mean(i[1:]**2) <= problem.current_rms**2)
+    return J, feasible
+
+
+@pytest.fixture(scope="module")
+def default_1khz():
+    """The packaged design config, one period at 1 kHz (full grid, 2 substeps)."""
+    cfg = variant()
+    act = Actuator(cfg, quantize=False)
+    problem = tracking_problem(cfg, 1000, periods=1, actuator=act)
+    return act, problem, MultipleShooting(problem).solve()
+
+
+def test_design_model_tracks_within_a_tenth_of_a_percent(default_1khz):
+    act, problem, r = default_1khz
+    assert r.success and r.reference_achieved, r.status
+    assert r.percent_rms_error < 0.1
+    assert np.max(np.abs(r.u)) <= problem.u_max
+    assert np.max(np.abs(r.i)) <= problem.current_peak * (1 + 1e-9)
+    assert np.mean(r.i[1:] ** 2) <= problem.current_rms ** 2 * (1 + 1e-9)
+    # what the simulator (Newton coil solve, 1e-6 A/m) does with the input is the prediction
+    sim = act.simulate(r.u, s0=problem.prepared.state)
+    assert np.max(np.abs(sim["y"] - problem.prepared.y_remnant - r.y)) < 1e-4 * np.ptp(r.y)
+
+
+def test_tracking_the_measurement_follows_the_sensor_chain():
+    cfg = variant(**SMALL, ocp={"output": "measurement"})
+    act = Actuator(cfg, quantize=False)
+    problem = tracking_problem(cfg, 1000, periods=1, actuator=act)
+    r = MultipleShooting(problem).solve()
+    assert r.success and r.percent_rms_error < 0.1
+    sim = act.simulate(r.u, s0=problem.prepared.state)
+    y_meas = sim["y_meas"] - sim["y_meas"][0]      # unquantized, noise-free sensor chain
+    assert np.max(np.abs(y_meas - r.y)) < 5e-4 * np.ptp(r.y)    # the coil solve's tolerance
+    # the true displacement leads the measured one: tracking the wrong one is visible
+    assert np.max(np.abs(sim["y"] - sim["y"][0] - r.y)) > 1e-2 * np.ptp(r.y)
+
+
+def test_cost_does_not_improve_under_random_feasible_perturbations():
+    cfg = variant(**SMALL, ocp={"weights": {"R_per_V2_s": 1e-3, "Rd_per_V2_s": 1e-4}})
+    act = Actuator(cfg, quantize=False)
+    problem = tracking_problem(cfg, 500, periods=1, actuator=act)
+    r = MultipleShooting(problem).solve()
+    assert r.success, r.status
+    J0, feasible = cost_by_simulation(problem, act, r.u)
+    assert feasible and J0 == pytest.approx(r.cost, rel=1e-5)
+    rng = np.random.default_rng(0)
+    tried = 0
+    for scale in (1e-3, 1e-2, 1e-1):
+        for _ in range(8):
+            u = np.clip(r.u + scale * rng.standard_normal(r.u.size), -problem.u_max, problem.u_max)
+            J, ok = cost_by_simulation(problem, act, u)
+            if ok:
+                tried += 1
+                assert J >= J0 * (1 - 1e-7), (scale, J, J0)
+    assert tried >= 12
+
+
+def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(tmp_path):
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\nname: tiny\n"
+                   "material: {grid: {n_coercive: 2, n_interaction: 8}}\n"
+                   "protocol: {magnetization: null}\nnumerics: {substeps: 1}\n")
+    out = tmp_path / "solve"
+    args = ("solve", "--config", str(cfg), "--freq", "500", "--periods", "0.5", "--out", str(out),
+            "--quiet")
+    proc = hocp(*args, "--amplitude", "500")
+    assert proc.returncode == 1
+    assert "above ocp.acceptable_error_percent" in proc.stderr and "Traceback" not in proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] is False and summary["reference_achieved"] is False
+    assert summary["percent_rms_error_predicted"] > 1.0
+    before = (out / "control.csv").read_bytes()
+    again = hocp(*args, "--amplitude", "10")                 # no --force: refused
+    assert again.returncode == 2 and "--force" in again.stderr
+    assert (out / "control.csv").read_bytes() == before
