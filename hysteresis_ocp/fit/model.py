@@ -3,9 +3,11 @@
 Given the coil current at the samples, the field is known (18), so the HEM, the force
 (11), the structure with the sensor chain and the coil's flux balance (17) follow
 without the plant's implicit coil solve. Per rig sample the model takes the plant's
-``numerics.substeps`` substeps, with the field at each substep end interpolated
-linearly between the measured samples (the one approximation against the plant, whose
-current bends within a sample; its size is measured in docs/fit.md).
+``numerics.substeps`` substeps; the end of the sample is pinned to the recorded current.
+Inside it, with a recorded voltage, each intermediate field solves the coil's flux
+balance as in the plant; without one it is interpolated linearly (an approximation
+whose size docs/fit.md measures). The state at a recording's start approximates the
+magnetization protocol by a quasi-static visit of its peak field.
 
 Outputs per sample: the displacement the probe chain reports (m, relative to the first
 sample) and, where the recording has a voltage, the mean amplifier voltage the flux
@@ -22,8 +24,8 @@ kernel_parameters, CoilModel, structure_state_space + foh_discretize); the simul
 derivative with respect to c is CasADi's forward mode through the same kernel code the
 plant uses, and dc/dtheta is a central difference of the builders (closed-form maps of a
 few numbers, accurate to about 1e-9; tests compare the whole Jacobian with differences
-of the simulation). The model graph is therefore built and compiled once per recording
-length, whatever the parameter values.
+of the simulation). The model graph is therefore built and compiled once, in chunks of
+CHUNK samples, whatever the parameter values and the recordings' lengths.
 """
 from __future__ import annotations
 
@@ -118,7 +120,7 @@ CHUNK = 50              # samples per call of the compiled simulation
 
 class FieldDrivenModel:
     """Simulation of one model structure (grid sizes, kernel mode, structure size,
-    substeps, rig) for recordings of a given length, with constants c as input.
+    substeps, rig) with the constants c as input.
 
     ``simulate(c, data)`` returns (y, rV): displacement at samples 0..N relative to
     sample 0 (m) and the voltage residual of intervals 0..N-1 (V). ``jacobian(c, data, D)``
