@@ -28,13 +28,14 @@ class Spec:
     it exists, and the output channels it can affect."""
 
     kind: str
-    needs: str = ""                       # e.g. "material.coercive.type=lognormal"
+    needs: str = ""                       # "key.path=value" or "key.path=set"
     scale: object = None                  # lin: cfg -> scale
     voltage_only: bool = False            # affects only the voltage residual
 
 
 def _field_scale(cfg: ActuatorConfig) -> float:
-    return 1e3                            # A/m
+    """Scale of a signed field parameter: 1 kA/m."""
+    return 1e3
 
 
 CATALOGUE: dict[str, Spec] = {
@@ -47,7 +48,7 @@ CATALOGUE: dict[str, Spec] = {
     "material.M_R_A_per_m": Spec("log"),
     "material.tau_s": Spec("log"),
     "material.gamma_m_s2_per_kg": Spec("log"),
-    "material.smoothing_width_A_per_m": Spec("log", "material.smoothing_width_A_per_m!=None"),
+    "material.smoothing_width_A_per_m": Spec("log", "material.smoothing_width_A_per_m=set"),
     "force.a1_N_per_A_m": Spec("log"),
     "force.a2_N_m2_per_A2": Spec("lin", "", lambda c: abs(c.force.a1_N_per_A_m) / 1e4 or 1e-3),
     "force.M_ref_A_per_m": Spec("lin", "", lambda c: 1e4),
@@ -66,11 +67,15 @@ CATALOGUE: dict[str, Spec] = {
 }
 
 
-def get_value(cfg: ActuatorConfig, path: str) -> float:
+def _lookup(cfg: ActuatorConfig, path: str):
     obj = cfg
     for part in path.split("."):
         obj = getattr(obj, part)
-    return float(obj)
+    return obj
+
+
+def get_value(cfg: ActuatorConfig, path: str) -> float:
+    return float(_lookup(cfg, path))
 
 
 def with_values(cfg: ActuatorConfig, values: dict[str, float], source: str = "<fit>") -> ActuatorConfig:
@@ -86,19 +91,12 @@ def with_values(cfg: ActuatorConfig, values: dict[str, float], source: str = "<f
 
 
 def _condition_holds(cfg: ActuatorConfig, cond: str) -> bool:
+    """'' (always), 'key.path=value' or 'key.path=set' (not null)."""
     if not cond:
         return True
-    if "!=" in cond:
-        path, val = cond.split("!=")
-        obj = cfg
-        for part in path.split("."):
-            obj = getattr(obj, part)
-        return obj is not None
     path, val = cond.split("=")
-    obj = cfg
-    for part in path.split("."):
-        obj = getattr(obj, part)
-    return str(obj) == val
+    obj = _lookup(cfg, path)
+    return obj is not None if val == "set" else str(obj) == val
 
 
 class Parameters:
@@ -119,7 +117,8 @@ class Parameters:
             seen.add(name)
             spec = CATALOGUE[name]
             if not _condition_holds(cfg, spec.needs):
-                raise InputError(f"--params {name}: not in this config (needs {spec.needs})")
+                need = spec.needs.replace("=set", " set, not null")
+                raise InputError(f"--params {name}: not in this config (needs {need})")
             if spec.kind == "log" and not get_value(cfg, name) > 0:
                 raise InputError(f"--params {name}: start value {get_value(cfg, name):g} must "
                                  "be > 0 (fitted as a logarithm)")
