@@ -5,8 +5,7 @@ import argparse
 import sys
 
 from ..errors import USER_ERRORS
-from . import design, simulate, solve
-from . import fit
+from . import design, fit, run, simulate, solve
 
 
 class _Parser(argparse.ArgumentParser):
@@ -23,6 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_parser(sub)
     design.add_design_parser(sub)
     design.add_track_parser(sub)
+    run.add_parser(sub)
     return p
 
 

@@ -72,6 +72,14 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
             w.writerow(f"{v:.10g}" for v in row)
 
 
+def read_table(path: str | Path) -> dict[str, np.ndarray]:
+    """A CSV that hocp wrote (header row, numbers, NaN allowed) as named columns."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    data = np.array([[float(v) for v in r] for r in rows[1:] if r], float).reshape(-1, len(rows[0]))
+    return {name: data[:, j] for j, name in enumerate(rows[0])}
+
+
 def write_json(path: Path, obj) -> None:
     path.write_text(json.dumps(obj, indent=2, default=_jsonable) + "\n")
 

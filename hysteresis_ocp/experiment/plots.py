@@ -38,3 +38,42 @@ def signals(path: Path, t, traces: list[tuple[str, object, str]], title: str) ->
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def tracking_grid(path: Path, panels, labels: dict, title: str, window: float | None = None) -> None:
+    """Per panel (title, {controller: table}, y column): reference and each controller's
+    displacement above, its tracking error below (Figures 9 and 10). ``window``: show
+    only the last so many seconds."""
+    fig, ax = plt.subplots(2, len(panels), figsize=(3.6 * len(panels) + 1, 5.5), squeeze=False)
+    for j, (name, tables, y_col) in enumerate(panels):
+        for k, (ctl, tab) in enumerate(tables.items()):
+            t, r, y = tab["t_s"], tab["r_m"], tab[y_col]
+            keep = t >= (t[-1] - window if window else 0.0)
+            if k == 0:
+                ax[0, j].plot(t[keep] * 1e3, r[keep] * 1e6, "k--", lw=1, label="reference")
+            ax[0, j].plot(t[keep] * 1e3, y[keep] * 1e6, lw=1, label=labels[ctl])
+            ax[1, j].plot(t[keep] * 1e3, (y[keep] - r[keep]) * 1e6, lw=1, label=labels[ctl])
+        ax[0, j].set(title=name, ylabel="displacement (µm)")
+        ax[1, j].set(xlabel="time (ms)", ylabel="error (µm)")
+        for a in ax[:, j]:
+            a.grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def currents(path: Path, panels, labels: dict, title: str) -> None:
+    """Per panel (title, {controller: table}): the coil current of each controller (Figure 11)."""
+    fig, ax = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False)
+    for j, (name, tables) in enumerate(panels):
+        for ctl, tab in tables.items():
+            ax[0, j].plot(tab["t_s"] * 1e3, tab["i_A"], lw=1, label=labels[ctl])
+        ax[0, j].set(title=name, xlabel="time (ms)", ylabel="current (A)")
+        ax[0, j].grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -191,7 +191,7 @@ class MultipleShooting:
                              g["S"] / self.s_scale[:, None]]).ravel("F")
         ip = act.cfg.ocp.ipopt
         opts = {"ipopt.max_iter": ip.max_iter, "ipopt.tol": ip.tol,
-                "ipopt.print_level": ip.print_level, "print_time": False,
+                "ipopt.print_level": ip.print_level, "print_time": False, "ipopt.sb": "yes",
                 "jac_g": self.jac_g, "hess_lag": self.hess_lag,
                 # AMD ordering: MUMPS's automatic choice was 5x slower on these KKT systems
                 "ipopt.mumps_pivot_order": 0,

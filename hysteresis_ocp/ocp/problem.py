@@ -8,7 +8,6 @@ import numpy as np
 
 from ..config.schema import ActuatorConfig
 from ..errors import InputError, check_frequency
-from ..metrics import percent_rms_error  # noqa: F401  (part of this module's API)
 from ..plant import Actuator
 from ..plant.protocol import PreparedRig, prepare
 

@@ -1,0 +1,134 @@
+"""``hocp run EXPERIMENT.yaml``: a sweep of controllers on the virtual rig (Table 3)."""
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import shutil
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from tqdm import tqdm
+
+from ..errors import InputError
+from ..experiment import io, tables
+from ..experiment.sweep import Experiment, run_unit
+
+HELP = """Run an experiment file: every case (frequency, periods, amplitude) and every
+combination of its swept config keys, with each listed controller (PI, open-loop optimal,
+hybrid) on the plant config, the optimal input solved on the design config. Runs in
+parallel over the machine's cores with a progress bar and writes results/<name>/: runs/
+(one folder per case: a CSV per controller, ocp.csv, unit.json), <name>.csv and
+<name>.md (percent RMS error by eq. 35 with the square root, beside the paper's values)
+and the figures. Started again, it skips the cases already finished; a case that fails
+is recorded with its reason, the others go on, and the exit code is 1."""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("run", help="run an experiment sweep (e.g. experiments/table3.yaml)",
+                       description=HELP)
+    p.add_argument("experiment", metavar="EXPERIMENT.yaml", help="experiment file")
+    p.add_argument("--plant", metavar="PATH", default=None,
+                   help="plant config to run on, instead of the file's plant")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="results folder (default: results/<experiment name>)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="parallel processes (default: the machine's cores)")
+    p.add_argument("--force", action="store_true",
+                   help="discard the folder's results of an earlier or different experiment "
+                        "and start over")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    t0 = time.perf_counter()
+    path = Path(args.experiment)
+    if not path.exists():
+        raise InputError(f"{path}: no such experiment file")
+    exp = Experiment.load(path)
+    if args.plant is not None:
+        plant = Path(args.plant)
+        spec = exp.spec.model_copy(update={"plant": str(plant.resolve()) if plant.exists() else args.plant})
+        exp = Experiment.from_spec(spec, path)
+    jobs = args.jobs or os.cpu_count() or 1
+    if jobs < 1:
+        raise InputError(f"--jobs {jobs}: must be >= 1")
+    folder = Path(args.out or f"results/{exp.spec.name}")
+    _claim(folder, exp, args.force)
+    runs = folder / "runs"
+    todo = [u for u in exp.units if _status(runs / u["id"]) != "done"]
+    skipped = len(exp.units) - len(todo)
+    if not args.quiet and skipped:
+        print(f"{skipped} of {len(exp.units)} cases already finished in {folder}; running the rest")
+    # longest first (samples ~ periods / frequency), so that the pool ends together
+    todo.sort(key=lambda u: -u["periods"] / u["frequency_Hz"])
+    spec_data = exp.spec.model_dump()
+    failures = []
+    if todo:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx) as pool:
+            futures = [pool.submit(run_unit, spec_data, str(path), u, str(runs / u["id"]))
+                       for u in todo]
+            bar = tqdm(total=len(futures), desc=exp.spec.name, unit="case", disable=args.quiet)
+            for f in as_completed(futures):
+                rec = f.result()
+                if rec["status"] != "done":
+                    failures.append(rec)
+                    bar.write(f"  {rec['id']}: FAILED ({rec['reason']})")
+                bar.update()
+            bar.close()
+    records = tables.load_records(runs, [u["id"] for u in exp.units])
+    table = tables.rows(records, exp.spec)
+    tables.write_tables(folder, exp.spec.name, table, exp.spec, records)
+    figs = tables.figures(folder, runs, records, exp.spec)
+    failed = [r for r in records if r["status"] != "done"]
+    io.write_json(folder / "summary.json", {
+        "experiment": exp.spec.name, "cases": len(records), "finished": len(records) - len(failed),
+        "failed": [{"id": r["id"], "reason": r.get("reason", "")} for r in failed],
+        "skipped_as_finished": skipped, "wall_s_this_start": time.perf_counter() - t0,
+        "figures": figs})
+    if not args.quiet:
+        print((folder / f"{exp.spec.name}.md").read_text())
+        print(f"wrote {folder}/ ({time.perf_counter() - t0:.1f} s)")
+    if failed:
+        print(f"hocp run: {len(failed)} of {len(records)} cases failed: "
+              + "; ".join(f"{r['id']}: {r.get('reason', '')}" for r in failed), file=sys.stderr)
+        return 1
+    return 0
+
+
+def _status(unit_folder: Path) -> str | None:
+    f = unit_folder / "unit.json"
+    if not f.exists():
+        return None
+    try:
+        return json.loads(f.read_text()).get("status")
+    except (OSError, ValueError):
+        return None
+
+
+def _claim(folder: Path, exp: Experiment, force: bool) -> None:
+    """Make ``folder`` this experiment's: new, or resumed if it holds the same experiment;
+    with ``force``, an earlier hocp results folder is discarded; a folder of anything
+    else is never touched."""
+    here = Path.cwd().resolve()
+    if folder.resolve() in (here, *here.parents):
+        raise InputError(f"--out {folder}: is the working folder or one above it")
+    manifest = folder / "experiment.json"
+    if folder.exists() and any(folder.iterdir()):
+        if not (folder / io.MARKER).exists():
+            raise InputError(f"--out {folder}: holds files hocp did not write; choose another --out")
+        same = manifest.exists() and json.loads(manifest.read_text()).get("digest") == exp.digest
+        if not same and not force:
+            raise InputError(f"{folder}: holds results of a different experiment (or of an "
+                             "earlier version of this file); pass --force to discard them or "
+                             "choose another --out")
+        if force:
+            shutil.rmtree(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / io.MARKER).write_text("written by hocp\n")
+    io.write_json(manifest, {"digest": exp.digest, "source": str(exp.source),
+                             "spec": exp.spec.model_dump()})

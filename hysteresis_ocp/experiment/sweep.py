@@ -1,0 +1,276 @@
+"""Experiment sweeps: controllers x cases x config-key combinations, run on the virtual rig.
+
+An experiment file (YAML, see docs/experiments.md) names a design config (what the
+optimizer and the PI design know) and a plant config (the rig the controllers run on),
+the controllers, the cases (frequency, optionally periods and amplitude) and optionally
+a cartesian sweep over any config keys (``design.<key path>`` or ``plant.<key path>``).
+
+The unit of work is one case with one key combination: one optimal open-loop solve on
+the design model (if any controller needs it), then every controller on the plant, all
+with the same seeded noise. Units run in parallel processes; each writes its files and,
+last, ``unit.json``. A unit whose ``unit.json`` says done is skipped when the sweep is
+started again; a unit that fails records its reason there and is tried again.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import re
+import time
+import traceback
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from ..config.loader import (ConfigError, deep_merge, format_validation_error, read_config_data,
+                             read_yaml, resolve_config_path, validate_config)
+from ..config.schema import ActuatorConfig
+from ..control.closed_loop import CONTROLLERS, ClosedLoop
+from ..control.pi import PIGains
+from ..errors import check_frequency
+from ..metrics import percent_rms_error
+from ..ocp import MultipleShooting, tracking_problem
+from ..plant import Actuator
+from . import io
+
+NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class Case(_Spec):
+    frequency_Hz: float = Field(gt=0)
+    periods: Optional[float] = Field(None, gt=0, description="default: reference.periods")
+    amplitude_m: Optional[float] = Field(None, gt=0, description="default: reference.amplitude_m")
+
+
+class ReferenceSpec(_Spec):
+    amplitude_m: float = Field(30e-6, gt=0)
+    periods: float = Field(4.25, gt=0)
+
+
+class ExperimentSpec(_Spec):
+    """An experiment file, validated."""
+
+    name: str
+    description: str = ""
+    design: str = Field(description="design config: a path (relative to the experiment "
+                        "file) or a packaged name")
+    plant: str = Field(description="plant (rig) config, likewise")
+    design_overrides: dict = Field(default_factory=dict)
+    plant_overrides: dict = Field(default_factory=dict)
+    controllers: list[Literal["pi", "open_loop", "hybrid"]] = Field(min_length=1)
+    reference: ReferenceSpec = ReferenceSpec()
+    cases: list[Case] = Field(min_length=1)
+    sweep: dict[str, list] = Field(default_factory=dict, description="config key path "
+                                   "(design.* or plant.*) -> values; cartesian product")
+    error_on: Literal["measurement", "displacement"] = "measurement"
+    noise_seed: int = Field(0, ge=0, description="seed of the per-unit ADC noise streams")
+    paper: dict[str, dict[float, float]] = Field(
+        default_factory=dict, description="controller -> frequency -> published percent "
+        "RMS error, shown beside the results")
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):
+        if not NAME.match(v):
+            raise ValueError("letters, digits, '_', '-', '.' only (it names the results folder)")
+        return v
+
+    @field_validator("controllers")
+    @classmethod
+    def _unique(cls, v):
+        if len(set(v)) != len(v):
+            raise ValueError("each controller once")
+        return v
+
+    @field_validator("sweep")
+    @classmethod
+    def _keys(cls, v):
+        for k, vals in v.items():
+            if not re.match(r"^(design|plant)\.[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)*$", k):
+                raise ValueError(f"{k!r}: keys are design.<key path> or plant.<key path>")
+            if not vals:
+                raise ValueError(f"{k!r}: needs at least one value")
+        return v
+
+
+class Experiment:
+    """A validated experiment: its spec, where it came from, and its units of work."""
+
+    def __init__(self, spec: ExperimentSpec, source: Path):
+        self.spec, self.source = spec, source
+        self.units = self._units()
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Experiment":
+        path = Path(path)
+        data = read_yaml(path)
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: expected a mapping of experiment keys")
+        try:
+            spec = ExperimentSpec.model_validate(data)
+        except ValidationError as err:
+            raise ConfigError(format_validation_error(str(path), err)) from None
+        return cls.from_spec(spec, path)
+
+    @classmethod
+    def from_spec(cls, spec: ExperimentSpec, path: Path) -> "Experiment":
+        exp = cls(spec, path)
+        for u in exp.units:                  # every config of every unit is valid, up front
+            exp.configs(u)
+            check_frequency(u["frequency_Hz"], exp.configs(u)[0].rig.sample_rate_Hz,
+                            f"{path}: cases: frequency_Hz")
+        return exp
+
+    @property
+    def digest(self) -> str:
+        """Identifies what the experiment computes (its validated content)."""
+        text = json.dumps(self.spec.model_dump(), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def _units(self) -> list[dict]:
+        s = self.spec
+        keys = list(s.sweep)
+        combos = list(itertools.product(*(s.sweep[k] for k in keys))) or [()]
+        units = []
+        for case in s.cases:
+            for combo in combos:
+                values = dict(zip(keys, combo))
+                periods = case.periods or s.reference.periods
+                amplitude = case.amplitude_m or s.reference.amplitude_m
+                parts = [f"{case.frequency_Hz:g}Hz"] + [f"{k.split('.')[-1]}={v}" for k, v in values.items()]
+                if case.periods or case.amplitude_m:
+                    parts.insert(1, f"{periods:g}p-{amplitude * 1e6:g}um")
+                units.append({"id": "_".join(parts).replace("/", "-"), "frequency_Hz": case.frequency_Hz,
+                              "periods": periods, "amplitude_m": amplitude, "values": values})
+        ids = [u["id"] for u in units]
+        if len(set(ids)) != len(ids):
+            raise ConfigError(f"{self.source}: cases: two runs would share the name "
+                              f"{next(i for i in ids if ids.count(i) > 1)!r}")
+        return units
+
+    def _config(self, which: str, unit: dict) -> ActuatorConfig:
+        s = self.spec
+        name = getattr(s, which)
+        path = Path(name) if Path(name).is_absolute() else self.source.parent / name
+        path = resolve_config_path(path if path.exists() else name)
+        data = deep_merge(read_config_data(path), getattr(s, f"{which}_overrides"))
+        for key, value in unit["values"].items():
+            head, *rest = key.split(".")
+            if head == which:
+                node = value
+                for part in reversed(rest):
+                    node = {part: node}
+                data = deep_merge(data, node)
+        return validate_config(data, f"{self.source}: {which} ({path.name}"
+                               f"{', ' + unit['id'] if unit['values'] else ''})")
+
+    def configs(self, unit: dict) -> tuple[ActuatorConfig, ActuatorConfig]:
+        return self._config("design", unit), self._config("plant", unit)
+
+
+# --- one unit, in a worker process ---------------------------------------------------------
+_CACHE: dict[str, object] = {}
+
+
+def _cached(key: str, build):
+    if key not in _CACHE:
+        _CACHE[key] = build()
+    return _CACHE[key]
+
+
+def _config_key(cfg: ActuatorConfig) -> str:
+    return json.dumps(cfg.model_dump(), sort_keys=True, default=str)
+
+
+def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
+    """Solve and run one unit; write its files into ``folder`` and return its record.
+
+    Never raises: a failure is recorded (with its reason) in the returned record."""
+    t0 = time.perf_counter()
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"id": unit["id"], "frequency_Hz": unit["frequency_Hz"], "periods": unit["periods"],
+              "amplitude_m": unit["amplitude_m"], "values": unit["values"], "runs": {}}
+    try:
+        exp = Experiment(ExperimentSpec.model_validate(spec_data), Path(source))
+        design, plant = exp.configs(unit)
+        spec = exp.spec
+        design_act = _cached("design" + _config_key(design), lambda: Actuator(design, quantize=False))
+        loop = _cached("plant" + _config_key(plant), lambda: ClosedLoop(Actuator(plant)))
+        problem = tracking_problem(design, unit["frequency_Hz"], unit["amplitude_m"],
+                                   unit["periods"], actuator=design_act)
+        lead, r = problem.lead_in, problem.reference
+        n = problem.N
+        seed = [spec.noise_seed, int(hashlib.sha256(unit["id"].encode()).hexdigest()[:8], 16)]
+        noise = _noise(plant, n, seed)
+        gains = PIGains.from_config(design)
+        needs_ocp = any(c != "pi" for c in spec.controllers)
+        u_star = None
+        if needs_ocp:
+            sol = MultipleShooting(problem).solve()
+            record["ocp"] = {"status": sol.status, "success": sol.success,
+                             "reference_achieved": sol.reference_achieved,
+                             "iterations": sol.iterations, "build_s": sol.build_s,
+                             "solve_s": sol.solve_s, "percent_rms_error_predicted": sol.percent_rms_error}
+            io.write_csv(out / "ocp.csv", {"t_s": sol.t, "V_dac_V": np.append(sol.u, np.nan),
+                                           "i_A": sol.i, "y_pred_m": sol.y, "r_m": sol.reference})
+            if sol.usable:
+                u_star = sol.u
+            else:
+                why = (f"IPOPT: {sol.status}" if not sol.success else
+                       f"predicted error {sol.percent_rms_error:.3g} % above ocp.acceptable_error_percent")
+                record["ocp"]["reason"] = why
+        # the rod rests over the lead-in under PI; the hybrid feeds back about the optimal
+        # trajectory there (its predicted output), and about the reference from t = 0
+        r_rest = np.concatenate([np.zeros(lead), r])
+        for ctl in spec.controllers:
+            if ctl != "pi" and u_star is None:
+                record["runs"][ctl] = {"status": "failed",
+                                       "reason": "no optimal open-loop input: " + record["ocp"]["reason"]}
+                continue
+            ref = r_rest if ctl == "pi" else np.concatenate([sol.y[:lead], r])
+            res = loop.run(ref, None if ctl == "pi" else u_star, gains=gains, controller=ctl,
+                           noise=noise)
+            y = res["y_meas"] if spec.error_on == "measurement" else res["y"]
+            t = res.t - lead * loop.dt
+            io.write_csv(out / f"{ctl}.csv", {
+                "t_s": t, "r_m": np.where(t >= -1e-12, ref, np.nan), "y_meas_m": res["y_meas"],
+                "y_m": res["y"], "u_V": res["u"], "u_ff_V": res["u_ff"], "V_dac_V": res["V_dac"],
+                "i_A": res["i"], "H_A_per_m": res["H"]})
+            record["runs"][ctl] = {
+                "status": "done",
+                "percent_rms_error": percent_rms_error(y[lead:], r),
+                "percent_rms_error_true": percent_rms_error(res["y"][lead:], r),
+                "percent_rms_error_measured": percent_rms_error(res["y_meas"][lead:], r),
+                "max_abs_i_A": float(np.max(np.abs(res["i"]))),
+                "max_abs_u_V": float(np.nanmax(np.abs(res["u"])))}
+        failed = [c for c, v in record["runs"].items() if v["status"] != "done"]
+        record["status"] = "failed" if failed else "done"
+        if failed:
+            record["reason"] = "; ".join(f"{c}: {record['runs'][c]['reason']}" for c in failed)
+    except Exception as exc:   # recorded, never stops the sweep
+        record["status"] = "failed"
+        record["reason"] = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
+        record["traceback"] = traceback.format_exc()
+    record["wall_s"] = time.perf_counter() - t0
+    io.write_json(out / ".unit.json.tmp", record)
+    (out / ".unit.json.tmp").replace(out / "unit.json")      # last, atomically: "finished"
+    return record
+
+
+def _noise(cfg: ActuatorConfig, n: int, seed) -> np.ndarray:
+    """ADC noise (V) for one unit: the rig's rms levels, a stream of the unit's own (the
+    same for every controller of the unit, independent of the order units run in)."""
+    nz = cfg.rig.noise
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal((2, n)) * np.array([[nz.displacement_V_rms], [nz.current_V_rms]])
+
+
+__all__ = ["CONTROLLERS", "Experiment", "ExperimentSpec", "run_unit"]

@@ -1,0 +1,103 @@
+"""What a finished sweep reports: the error table (CSV and Markdown, beside the paper's
+values) and the figures (analogues of the paper's Figures 9, 10 and 11)."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import io, plots
+
+LABELS = {"pi": "PI", "open_loop": "open-loop optimal", "hybrid": "optimal + PI perturbation"}
+
+
+def rows(records: list[dict], spec) -> list[dict]:
+    """One row per unit and controller (failed runs included, with their reason)."""
+    out = []
+    for rec in records:
+        for ctl in spec.controllers:
+            run = rec.get("runs", {}).get(ctl, {"status": "failed", "reason": rec.get("reason", "")})
+            paper = spec.paper.get(ctl, {}).get(float(rec["frequency_Hz"]))
+            out.append({
+                "run": rec["id"], "frequency_Hz": rec["frequency_Hz"], "periods": rec["periods"],
+                "amplitude_m": rec["amplitude_m"], **{k: v for k, v in rec["values"].items()},
+                "controller": ctl, "status": run["status"],
+                "percent_rms_error": run.get("percent_rms_error", float("nan")),
+                "percent_rms_error_true": run.get("percent_rms_error_true", float("nan")),
+                "paper_percent": float("nan") if paper is None else paper,
+                "reason": run.get("reason", "")})
+    return out
+
+
+def write_tables(folder: Path, name: str, table: list[dict], spec, records: list[dict]) -> None:
+    keys = list(dict.fromkeys(k for r in table for k in r))
+    with open(folder / f"{name}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(table)
+    lines = [f"# {spec.name}: percent RMS tracking error (eq. 35 with the square root, on the "
+             f"{spec.error_on})", "", spec.description.strip(), ""]
+    head = "| run | " + " | ".join(f"{LABELS[c]} | paper" if spec.paper.get(c) else LABELS[c]
+                                  for c in spec.controllers) + " |"
+    ncol = sum(2 if spec.paper.get(c) else 1 for c in spec.controllers)
+    lines += [head, "|---|" + "---|" * ncol]
+    for rec in records:
+        cells = []
+        for c in spec.controllers:
+            row = next(r for r in table if r["run"] == rec["id"] and r["controller"] == c)
+            cells.append(f"{row['percent_rms_error']:.3g}" if row["status"] == "done"
+                         else f"failed: {row['reason'][:60]}")
+            if spec.paper.get(c):
+                p = row["paper_percent"]
+                cells.append("" if np.isnan(p) else f"{p:g}")
+        lines.append(f"| {rec['id']} | " + " | ".join(cells) + " |")
+    ocp = [(r["id"], r["ocp"]) for r in records if "ocp" in r]
+    if ocp:
+        lines += ["", "Optimal open-loop solves on the design model:", "",
+                  "| run | status | iterations | build s | solve s | predicted error % |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {i} | {o['status']} | {o['iterations']} | {o['build_s']:.1f} | "
+                  f"{o['solve_s']:.1f} | {o['percent_rms_error_predicted']:.2g} |" for i, o in ocp]
+    (folder / f"{name}.md").write_text("\n".join(lines) + "\n")
+
+
+def load_records(runs: Path, ids: list[str]) -> list[dict]:
+    out = []
+    for i in ids:
+        f = runs / i / "unit.json"
+        out.append(json.loads(f.read_text()) if f.exists()
+                   else {"id": i, "status": "failed", "reason": "not run", "runs": {}})
+    return out
+
+
+def figures(folder: Path, runs: Path, records: list[dict], spec) -> list[str]:
+    """Tracking and error per case for all controllers (Figure 9), the zoom on the
+    highest frequency (Figure 10), the currents at the two highest (Figure 11)."""
+    done = [r for r in records if r["status"] == "done" and not r["values"]]
+    if not done:
+        done = [r for r in records if r["status"] == "done"]
+    if not done:
+        return []
+    traces = {r["id"]: {c: io.read_table(runs / r["id"] / f"{c}.csv") for c in spec.controllers
+                         if (runs / r["id"] / f"{c}.csv").exists()}
+              for r in done}
+    y_col = "y_meas_m" if spec.error_on == "measurement" else "y_m"
+    written = []
+    plots.tracking_grid(folder / "figure9_tracking.png", [
+        (f"{r['frequency_Hz']:g} Hz", traces[r["id"]], y_col) for r in done],
+        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: tracking and error")
+    written.append("figure9_tracking.png")
+    top = sorted(done, key=lambda r: r["frequency_Hz"])
+    last = top[-1]
+    plots.tracking_grid(folder / "figure10_zoom.png", [
+        (f"{last['frequency_Hz']:g} Hz, last two periods", traces[last["id"]], y_col)],
+        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: zoom",
+        window=2 / last["frequency_Hz"])
+    written.append("figure10_zoom.png")
+    plots.currents(folder / "figure11_currents.png", [
+        (f"{r['frequency_Hz']:g} Hz", traces[r["id"]]) for r in top[-2:]],
+        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: current inputs")
+    written.append("figure11_currents.png")
+    return written

@@ -1,0 +1,114 @@
+"""hocp run: experiment files, parallel sweeps that resume, failures recorded per case."""
+import csv
+import json
+
+import pytest
+
+from conftest import CONFIGS
+from test_cli import assert_clean_error, hocp
+
+TINY = {"material": "{grid: {n_coercive: 2, n_interaction: 8}}",
+        "protocol": "{magnetization: null}", "numerics": "{substeps: 1}"}
+
+
+def experiment(tmp_path, name="tiny", cases="[{frequency_Hz: 500}, {frequency_Hz: 1000}]",
+               extra=""):
+    overrides = "\n".join(f"  {k}: {v}" for k, v in TINY.items())
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(f"name: {name}\ndesign: {CONFIGS / 'oty77.yaml'}\nplant: {CONFIGS / 'oty77.yaml'}\n"
+                 f"design_overrides:\n{overrides}\n  ocp: {{output: measurement}}\n"
+                 f"plant_overrides:\n{overrides}\n  rig: {{noise: {{displacement_V_rms: 4.0e-4}}}}\n"
+                 "controllers: [pi, open_loop, hybrid]\n"
+                 "reference: {amplitude_m: 10.0e-6, periods: 1}\n"
+                 f"cases: {cases}\n{extra}")
+    return f
+
+
+def table(folder, name="tiny"):
+    return list(csv.DictReader(open(folder / f"{name}.csv")))
+
+
+def test_sweep_writes_tables_and_figures_and_hybrid_beats_pi(tmp_path):
+    out = tmp_path / "res"
+    proc = hocp("run", str(experiment(tmp_path)), "--out", str(out), "--quiet", "--jobs", "2")
+    assert proc.returncode == 0, proc.stderr
+    rows = table(out)
+    assert [(r["frequency_Hz"], r["controller"]) for r in rows] == [
+        (f, c) for f in ("500.0", "1000.0") for c in ("pi", "open_loop", "hybrid")]
+    assert all(r["status"] == "done" for r in rows)
+    err = {(float(r["frequency_Hz"]), r["controller"]): float(r["percent_rms_error"]) for r in rows}
+    for f in (500.0, 1000.0):       # plant = design model up to noise and quantization
+        assert err[f, "hybrid"] < err[f, "pi"] / 5 and err[f, "open_loop"] < 0.5
+    for name in ("tiny.md", "summary.json", "figure9_tracking.png", "figure10_zoom.png",
+                 "figure11_currents.png", "runs/500Hz/pi.csv", "runs/500Hz/ocp.csv"):
+        assert (out / name).exists(), name
+
+
+def test_interrupted_sweep_resumes_and_same_seed_gives_same_numbers(tmp_path):
+    exp = experiment(tmp_path)
+    out = tmp_path / "res"
+    assert hocp("run", str(exp), "--out", str(out), "--quiet").returncode == 0
+    first = table(out)
+    kept = (out / "runs/500Hz/unit.json").stat().st_mtime_ns
+    (out / "runs/1000Hz/unit.json").unlink()                 # as if stopped mid-case
+    again = hocp("run", str(exp), "--out", str(out))
+    assert again.returncode == 0, again.stderr
+    assert "1 of 2 cases already finished" in again.stdout
+    assert (out / "runs/500Hz/unit.json").stat().st_mtime_ns == kept
+    assert table(out) == first                               # the rerun case: same numbers
+    other = tmp_path / "other"                               # a fresh folder, same files
+    assert hocp("run", str(exp), "--out", str(other), "--quiet", "--jobs", "1").returncode == 0
+    assert table(other) == first
+
+
+def test_a_failing_case_is_recorded_and_the_others_finish(tmp_path):
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 500}, {frequency_Hz: 500, amplitude_m: 500.0e-6}]")
+    out = tmp_path / "res"
+    proc = hocp("run", str(exp), "--out", str(out), "--quiet")
+    assert proc.returncode == 1 and "1 of 2 cases failed" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    rows = table(out)
+    ok = [r for r in rows if r["run"] == "500Hz"]
+    bad = [r for r in rows if r["run"] != "500Hz"]
+    assert all(r["status"] == "done" for r in ok)
+    assert {r["status"] for r in bad} == {"failed"} and all(r["reason"] for r in bad)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["finished"] == 1 and summary["failed"][0]["reason"]
+
+
+def test_a_folder_of_another_experiment_is_not_touched_without_force(tmp_path):
+    out = tmp_path / "res"
+    one = experiment(tmp_path, cases="[{frequency_Hz: 1000}]")
+    assert hocp("run", str(one), "--out", str(out), "--quiet").returncode == 0
+    before = (out / "tiny.csv").read_bytes()
+    two = experiment(tmp_path, cases="[{frequency_Hz: 700}]")          # edited file
+    assert_clean_error(hocp("run", str(two), "--out", str(out)), "different experiment", "--force")
+    assert (out / "tiny.csv").read_bytes() == before
+    assert hocp("run", str(two), "--out", str(out), "--quiet", "--force").returncode == 0
+    assert [r["run"] for r in table(out)] == ["700Hz"] * 3
+
+
+@pytest.mark.parametrize("extra, cases, fragments", [
+    ("colour: red\n", None, ["colour", "unknown key"]),
+    ("", "[{frequency_Hz: 6000}]", ["frequency_Hz 6000", "Nyquist"]),
+    ("", "[]", ["cases", "at least 1"]),
+    ("sweep: {ocp.weights.R_per_V2_s: [1.0]}\n", None, ["sweep", "design.<key path>"]),
+    ("sweep: {design.ocp.weights.R_per_V2_s: [-1.0]}\n", None,
+     ["ocp.weights.R_per_V2_s", "greater than or equal to 0"]),
+    ("sweep: {design.ocp.no_such_key: [1.0]}\n", None, ["ocp.no_such_key", "unknown key"]),
+])
+def test_malformed_experiment_files_give_one_line_naming_the_key(tmp_path, extra, cases, fragments):
+    kw = {"extra": extra} if cases is None else {"extra": extra, "cases": cases}
+    exp = experiment(tmp_path, **kw)
+    assert_clean_error(hocp("run", str(exp), "--out", str(tmp_path / "res")), *fragments)
+    assert not (tmp_path / "res").exists()
+
+
+def test_bad_controller_and_missing_config(tmp_path):
+    exp = experiment(tmp_path)
+    exp.write_text(exp.read_text().replace("[pi, open_loop, hybrid]", "[pi, bang_bang]"))
+    assert_clean_error(hocp("run", str(exp)), "controllers", "bang_bang")
+    exp.write_text(exp.read_text().replace("[pi, bang_bang]", "[pi]")
+                   .replace(str(CONFIGS / "oty77.yaml"), "missing.yaml", 1))
+    assert_clean_error(hocp("run", str(exp)), "missing.yaml")
+    assert_clean_error(hocp("run", str(tmp_path / "nope.yaml")), "nope.yaml", "no such")
