@@ -26,7 +26,8 @@ import numpy as np
 
 from ..config.loader import ConfigError
 from ..plant.protocol import run_drive
-from .problem import TrackingProblem, percent_rms_error
+from ..metrics import percent_rms_error
+from .problem import TrackingProblem
 from .result import OCPResult
 
 FIELD_SCALE = 1e4        # A/m: scales fields and flux residuals for IPOPT
