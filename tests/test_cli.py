@@ -127,7 +127,7 @@ def test_failed_forced_run_keeps_the_old_results(quick_config, tmp_path):
     (["--freq", "5000"], ["--freq 5000", "Nyquist"]),
     (["--freq", "1000", "--amplitude", "-3"], ["--amplitude -3", "> 0"]),
     (["--freq", "1000", "--periods", "0"], ["--periods 0", "> 0"]),
-    (["--freq", "1000", "--input", "field"], ["--input field", "not implemented"]),
+    (["--freq", "1000", "--input", "pressure"], ["--input", "invalid choice"]),
     (["--freq", "1000", "--config", "nope.yaml"], ["nope.yaml", "no such config"]),
 ])
 def test_solve_bad_arguments(args, fragments, tmp_path):

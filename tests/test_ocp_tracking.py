@@ -100,3 +100,28 @@ def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(t
     again = hocp(*args, "--amplitude", "10")                 # no --force: refused
     assert again.returncode == 2 and "--force" in again.stderr
     assert (out / "control.csv").read_bytes() == before
+
+
+def test_field_route_voltage_by_32_reproduces_the_field_with_an_ideal_amplifier():
+    """With one substep and an amplifier without lag, the DAC voltage reconstructed by
+    (32) from the optimal field drives the voltage-input model along the same path."""
+    cfg = variant(**SMALL, numerics={"substeps": 1},
+                  rig={"amplifier": {"gain_V_per_V": 17.0, "bandwidth_Hz": 1e9}})
+    act = Actuator(cfg, quantize=False)
+    r = MultipleShooting(tracking_problem(cfg, 1000, periods=1, actuator=act, route="field")).solve()
+    assert r.success and r.percent_rms_error < 0.1
+    assert np.max(np.abs(r.y_replay - r.y)) < 1e-5 * np.ptp(r.y)     # 1.6e-6: the coil solve
+    assert r.replay_percent_rms_error < 0.1 and r.reference_achieved
+
+
+def test_field_route_on_the_real_amplifier_costs_tracking():
+    """The paper's route ignores the amplifier's lag and the DAC's hold: its voltage,
+    replayed, tracks worse than the voltage route's optimum (both predicted ~0)."""
+    cfg = variant(**SMALL)
+    act = Actuator(cfg, quantize=False)
+    field = MultipleShooting(tracking_problem(cfg, 1000, periods=1, actuator=act, route="field")).solve()
+    volt = MultipleShooting(tracking_problem(cfg, 1000, periods=1, actuator=act)).solve()
+    assert field.success and volt.success
+    assert field.percent_rms_error < 0.1 and volt.percent_rms_error < 0.1
+    assert field.replay_percent_rms_error > 10 * volt.percent_rms_error
+    assert "field input" in field.method and field.y_replay is not None and volt.y_replay is None

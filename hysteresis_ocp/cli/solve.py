@@ -37,8 +37,10 @@ def add_parser(sub) -> None:
     p.add_argument("--periods", type=float, default=None,
                    help="horizon in reference periods (default: ocp.reference, 4.25)")
     p.add_argument("--input", choices=["voltage", "field"], default=None,
-                   help="optimize the DAC voltage (default) or the field (paper's route, "
-                        "not yet available)")
+                   help="optimize the DAC voltage with the coil in the model (default: "
+                        "ocp.input), or the field as the paper does and reconstruct the "
+                        "voltage by (32); summary.json then also reports that voltage's "
+                        "error replayed on the design model")
     add_output_options(p)
     p.set_defaults(run=run)
 
@@ -48,9 +50,6 @@ def run(args) -> int:
     cfg = load_config(args.config)
     check_frequency(args.freq, cfg.rig.sample_rate_Hz)
     route = args.input or cfg.ocp.input
-    if route == "field":
-        raise InputError("--input field: the field-input route with voltage reconstruction "
-                         "(32) is not implemented yet; use --input voltage")
     if args.amplitude is not None and not args.amplitude > 0:
         raise InputError(f"--amplitude {args.amplitude:g}: must be > 0 (micrometres)")
     if args.periods is not None and not args.periods > 0:
@@ -63,7 +62,7 @@ def run(args) -> int:
             print(f"  width {width:7.0f} A/m: {r.status}, {r.iterations} iterations, "
                   f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.4f} %", flush=True)
 
-    out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress)
+    out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress, route)
     r = out.result
     problem = out.transcription.problem
     with folder as d:
@@ -76,7 +75,8 @@ def run(args) -> int:
         io.write_json(d / "summary.json", {
             "success": r.usable, "ipopt_success": r.success, "status": r.status,
             "reference_achieved": r.reference_achieved, "method": r.method,
-            "input": "voltage", "output": problem.output, "frequency_Hz": args.freq,
+            "input": route, "output": problem.output, "frequency_Hz": args.freq,
+            "percent_rms_error_voltage_replayed": r.replay_percent_rms_error,
             "samples": int(r.u.size), "lead_in_samples": problem.lead_in,
             "variables": int(out.transcription.w0.size),
             "iterations": r.iterations, "cost": r.cost,

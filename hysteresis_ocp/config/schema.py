@@ -207,6 +207,8 @@ class Weights(Section):
     P_per_m2: NonNeg = Field(0.0, description="terminal weight, 1/m^2")
     Rd_per_V2_s: NonNeg = Field(0.0, description="weight on the DAC input's change "
                                 "between samples, 1/(V^2 s): sum_k dt Rd (u_k - u_k-1)^2")
+    R_current_per_A2_s: NonNeg = Field(1e-6, description="input weight of the field route "
+                                       "(ocp.input: field) on the coil current, 1/(A^2 s)")
 
 
 class Reference(Section):
@@ -228,7 +230,9 @@ class Ipopt(Section):
 class OCP(Section):
     """The offline optimal tracking problem (Section 4.2)."""
 
-    input: Literal["voltage", "field"] = "voltage"
+    input: Literal["voltage", "field"] = Field(
+        "voltage", description="optimize the DAC voltage with the coil in the model "
+        "(default), or the field (the paper's route) and reconstruct the voltage by (32)")
     output: Literal["displacement", "measurement"] = Field(
         "displacement", description="tracked output: the rod's true displacement, or the "
         "displacement the sensor chain reports (probe and signal amplifier lag it)")

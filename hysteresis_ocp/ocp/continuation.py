@@ -1,10 +1,11 @@
 """Solving with continuation in the design kernel's smoothing width.
 
-IPOPT does not converge from a cold start on the 1 kA/m design kernel, but does on a
-10 kA/m one; taking the width down in steps, each solve warm-started (primal and dual)
-from the last, reaches the design width. All stages keep the same kernels as states
-(those within the first, widest stage's margin of the field window), so they share one
-shape and one scaling.
+For design kernels sharper than a cold start can take: the switching width goes through
+``ocp.continuation_widths_A_per_m``, each solve warm-started (primal and dual) from the
+last, down to the config's own width. (The 1 kA/m default converges cold since the
+fractions are scaled by 1; the widths list is then empty and this is a single solve.)
+All stages keep the same kernels as states (those within the first, widest stage's
+margin of the field window), so they share one shape and one scaling.
 """
 from __future__ import annotations
 
@@ -50,13 +51,15 @@ def stage_configs(cfg: ActuatorConfig) -> list[tuple[float, ActuatorConfig]]:
 
 
 def solve_with_continuation(cfg: ActuatorConfig, freq: float, amplitude: float | None = None,
-                            periods: float | None = None, progress=None) -> ContinuationResult:
-    """Solve the config's tracking problem at ``freq``; ``progress(width, result)`` is
-    called after each stage."""
+                            periods: float | None = None, progress=None,
+                            route: str | None = None) -> ContinuationResult:
+    """Solve the config's tracking problem at ``freq`` (``route`` overrides
+    ``ocp.input``); ``progress(width, result)`` is called after each stage."""
     prev = result = None
     stages = []
     for w, c in stage_configs(cfg):
-        ms = MultipleShooting(tracking_problem(c, freq, amplitude, periods), scale_like=prev)
+        ms = MultipleShooting(tracking_problem(c, freq, amplitude, periods, route=route),
+                              scale_like=prev)
         result = ms.solve(warm=result)
         stages.append((w, result))
         if progress:

@@ -45,6 +45,12 @@ class MultipleShooting:
         t0 = time.perf_counter()
         act = problem.actuator
         self.act, self.m, self.ns = act, act.substeps, act.layout.size
+        self.field_route = problem.input == "field"
+        # residuals per stage: flux balance and magnetization per substep; on the field
+        # route the magnetizations, and the current straight between samples (a voltage
+        # held over the sample cannot make any other within-sample path)
+        self.res_kinds = (["M"] * self.m + ["H"] * (self.m - 1) if self.field_route
+                          else ["H", "M"] * self.m)
         self.step = self._step_function()
         self._guess = self._initial_guess()
         self._build()
@@ -52,15 +58,22 @@ class MultipleShooting:
 
     # --- model -----------------------------------------------------------------------
     def _step_function(self) -> ca.Function:
-        """(s, u, H[m], M[m]) -> (s_next, residuals[2m]): one sample, SX; residuals are
-        (flux balance, magnetization defect) per substep."""
+        """(s, u, H[m], M[m]) -> (s_next, residuals): one sample, SX; residuals are
+        (flux balance, magnetization defect) per substep, or on the field route (where u
+        is unused and fixed at 0) the magnetization defect only."""
         act = self.act
         s0, u = ca.MX.sym("s", self.ns), ca.MX.sym("u")
         H, M = ca.MX.sym("H", self.m), ca.MX.sym("M", self.m)
         s, res = s0, []
         for j in range(self.m):
-            s, r = act.substep_given_field(s, u, H[j], M[j])
+            if self.field_route:
+                s, r = act.substep_given_current(s, H[j], M[j])
+            else:
+                s, r = act.substep_given_field(s, u, H[j], M[j])
             res.append(r)
+        if self.field_route:
+            H0 = act.coil.field(s0[act.layout.i])
+            res += [H[j] - (H0 + (j + 1) / self.m * (H[-1] - H0)) for j in range(self.m - 1)]
         f = ca.Function("ms_step", [s0, u, H, M], [s, ca.vertcat(*res)])
         return f.expand()
 
@@ -95,7 +108,7 @@ class MultipleShooting:
         sp, v = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv)
         Ms = self.s_scale[self.act.layout.M]
         s_next, res = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE, v[1 + m:1 + 2 * m] * Ms)
-        res_scale = ca.DM(np.tile([FIELD_SCALE, Ms], m))
+        res_scale = ca.DM([{"H": FIELD_SCALE, "M": Ms}[k] for k in self.res_kinds])
         c = ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
         z, lam = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
         stage = ca.Function("stage", [sp, v], [c])
@@ -116,7 +129,7 @@ class MultipleShooting:
             # leave some at exactly 0, whose own scale would magnify every later change
         head = self.head = 1 + 2 * m           # u, H[m], M[m] before s_next in v
         nv = self.nv = head + ns
-        nc, nz = ns + 2 * m, ns + nv
+        nc, nz = ns + len(self.res_kinds), ns + nv
         stage, jac, hess = self._stage_functions()
 
         w = ca.MX.sym("w", nv * N)
@@ -134,6 +147,8 @@ class MultipleShooting:
         dU = U[1:] - U[:-1]
         J = (0.5 * p.dt * (p.Q * ca.sumsqr(e) + p.R * ca.sumsqr(U) + p.Rd * ca.sumsqr(dU))
              + 0.5 * p.P * e[-1] ** 2)
+        if self.field_route:
+            J += 0.5 * p.dt * p.R_current * ca.sumsqr(S[act.layout.i, :])
         self.J_scale = 0.5 * p.Q * p.dt * N * max(np.max(np.abs(p.reference)), 1e-9) ** 2 or 1.0
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
@@ -179,7 +194,7 @@ class MultipleShooting:
         self.ubg = np.concatenate([np.zeros(nc * N),
                                    [p.current_rms ** 2] if extra else np.zeros(0)])
         lb, ub = -np.inf * np.ones((nv, N)), np.inf * np.ones((nv, N))
-        lb[0], ub[0] = -p.u_max, p.u_max
+        lb[0], ub[0] = (0.0, 0.0) if self.field_route else (-p.u_max, p.u_max)
         # substep fields within the current bound too (where the reduced HEM is valid)
         lb[1:1 + m] = float(act.coil.field(-p.current_peak)) / FIELD_SCALE
         ub[1:1 + m] = float(act.coil.field(p.current_peak)) / FIELD_SCALE
@@ -187,7 +202,8 @@ class MultipleShooting:
         lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
         ub[i_row] = p.current_peak / self.s_scale[act.layout.i]
         self.lbw, self.ubw = lb.ravel("F"), ub.ravel("F")
-        self.w0 = np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
+        u0 = np.zeros_like(g["u"]) if self.field_route else g["u"]
+        self.w0 = np.vstack([u0[None, :], g["H"] / FIELD_SCALE,
                              g["M"] / self.s_scale[act.layout.M],
                              g["S"] / self.s_scale[:, None]]).ravel("F")
         ip = act.cfg.ocp.ipopt
@@ -204,7 +220,8 @@ class MultipleShooting:
             detail = str(exc).strip().splitlines()[-1]
             raise ConfigError(f"ocp.ipopt.options: IPOPT refused the options ({detail})") from None
         Y = ca.mtimes(C_full, S)
-        self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y])
+        self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y,
+                                                   V[1 + m:head, :] * self.s_scale[act.layout.M]])
 
     def _warm_solver(self):
         if not hasattr(self, "_warm"):
@@ -227,21 +244,51 @@ class MultipleShooting:
         sol = solver(**args)
         solve_s = time.perf_counter() - t0
         stats = solver.stats()
-        U, S, H, Y = (np.array(v) for v in self._unpack(sol["x"]))
+        U, S, H, Y, Msub = (np.array(v) for v in self._unpack(sol["x"]))
         s0 = p.prepared.state
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
         y0 = (p.C_out @ s0[act.layout.z]).item()
         y = np.concatenate([[y0], Y.ravel()]) - p.y_offset
         error = percent_rms_error(y[p.tracked], p.reference)
+        u, replay = U.ravel(), {}
+        if self.field_route:
+            u = self._reconstructed_dac(S, H, Msub)
+            replay = self._replay(u)
+        judged = replay.get("replay_percent_rms_error", error)
         return OCPResult(
-            t=p.t, u=U.ravel(), i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
+            t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
             status=stats["return_status"], success=bool(stats["success"]),
             iterations=int(stats["iter_count"]), cost=float(sol["f"]) * self.J_scale,
             build_s=self.build_s, solve_s=solve_s,
             percent_rms_error=error,
-            reference_achieved=error <= act.cfg.ocp.acceptable_error_percent, stats=stats,
+            reference_achieved=judged <= act.cfg.ocp.acceptable_error_percent, stats=stats,
+            method="direct multiple shooting (IPOPT), " + (
+                "field input, voltage by (32)" if self.field_route else "voltage input"),
+            **replay,
             warm={"x": np.array(sol["x"]).ravel(), "lam_x": np.array(sol["lam_x"]).ravel(),
                   "lam_g": np.array(sol["lam_g"]).ravel()})
+
+    def _reconstructed_dac(self, S, H, Msub) -> np.ndarray:
+        """The field route's DAC voltage: per substep the coil voltage (32) that the
+        optimal field and magnetization need, averaged over the sample and divided by the
+        amplifier gain (its 20 kHz lag ignored, as in the paper)."""
+        act, coil, L = self.act, self.act.coil, self.act.layout
+        s0 = self.problem.prepared.state
+        lam = np.concatenate([[s0[L.lam]], S[L.lam, :-1]])
+        i = np.concatenate([[s0[L.i]], S[L.i, :-1]])
+        V = np.zeros(self.problem.N)
+        for j in range(self.m):
+            V += coil.voltage_for(lam, i, act.h, H[j], Msub[j]) / self.m
+            lam, i = coil.flux(H[j], Msub[j]), coil.current(H[j])
+        return V / act.cfg.rig.amplifier.gain_V_per_V
+
+    def _replay(self, u) -> dict:
+        """The reconstructed voltage (within the DAC range) driving the design model with
+        its coil and amplifier: what the paper's route delivers."""
+        p, act = self.problem, self.act
+        sim = act.simulate(np.clip(u, -p.u_max, p.u_max), s0=p.prepared.state, keep_states=True)
+        y = (p.C_out @ sim.states[act.layout.z]).ravel() - p.y_offset
+        return {"y_replay": y, "replay_percent_rms_error": percent_rms_error(y[p.tracked], p.reference)}
 
 
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,

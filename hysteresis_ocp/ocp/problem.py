@@ -17,6 +17,10 @@ class TrackingProblem:
     """Track r (m, relative to the remnant, sampled at t = 0, dt, ...) with DAC inputs
     held over each sample, from the state after the magnetization protocol.
 
+    ``input`` "voltage": the DAC voltage is optimized with the coil and amplifier in
+    the model; "field": the field is (the paper's route) and the voltage is reconstructed
+    afterwards by (32), weighted by R_current on the coil current.
+
     The drive may start ``lead_in`` samples before t = 0: the reference is not tracked
     there, so the rod can be brought up to the reference's initial velocity (a sine
     starts at full slope, which no bounded input follows from rest). Samples k = 0..N
@@ -39,6 +43,8 @@ class TrackingProblem:
     Rd: float = 0.0
     lead_in: int = 0
     output: str = "displacement"
+    input: str = "voltage"
+    R_current: float = 0.0
 
     @property
     def C_out(self) -> np.ndarray:
@@ -84,8 +90,10 @@ def sine_reference(freq: float, amplitude: float, periods: float, dt: float) -> 
 
 def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None = None,
                      periods: float | None = None, actuator: Actuator | None = None,
-                     reference: np.ndarray | None = None) -> TrackingProblem:
-    """The config's tracking problem for a sine of ``freq`` (or the given reference)."""
+                     reference: np.ndarray | None = None,
+                     route: str | None = None) -> TrackingProblem:
+    """The config's tracking problem for a sine of ``freq`` (or the given reference);
+    ``route`` ("voltage" or "field") overrides ``ocp.input``."""
     check_frequency(freq, cfg.rig.sample_rate_Hz)
     act = actuator or Actuator(cfg)
     o = cfg.ocp
@@ -108,5 +116,6 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
         P=o.weights.P_per_m2, u_max=cfg.rig.dac.range_V,
         current_peak=o.current_peak_A or math.sqrt(2) * rating,
         current_rms=rating if o.rms_current_bound else None,
-        Rd=o.weights.Rd_per_V2_s, lead_in=lead, output=o.output)
+        Rd=o.weights.Rd_per_V2_s, lead_in=lead, output=o.output,
+        input=o.input if route is None else route, R_current=o.weights.R_current_per_A2_s)
 

@@ -12,7 +12,8 @@ class OCPResult:
 
     t starts at minus the lead-in (the reference is NaN there). ``success`` is IPOPT's
     own verdict, ``status`` its return status; ``reference_achieved`` adds that the
-    predicted error is within ``ocp.acceptable_error_percent``. A result that is not
+    predicted error is within ``ocp.acceptable_error_percent`` (on the field route: the
+    error of its reconstructed voltage replayed on the design model). A result that is not
     ``usable`` must not be used as a control."""
 
     t: np.ndarray
@@ -30,6 +31,9 @@ class OCPResult:
     percent_rms_error: float
     reference_achieved: bool = True
     method: str = "direct multiple shooting (IPOPT)"
+    # the field route: its voltage (32) replayed on the design model, and that error
+    y_replay: np.ndarray | None = field(default=None, repr=False)
+    replay_percent_rms_error: float | None = None
     stats: dict = field(default_factory=dict, repr=False)
     warm: dict = field(default_factory=dict, repr=False)   # primal/dual for warm starts
 

@@ -171,6 +171,15 @@ class Actuator:
         return (self._advance(s, v_end, v_mean, H_new, x_new, M_new),
                 ca.vertcat(r, M_new - M_hem))
 
+    def substep_given_current(self, s, H_new, M_new):
+        """(state after one substep, magnetization defect) with the field prescribed: the
+        paper's route, where the coil current is the input. The coil then needs the mean
+        voltage ``coil.voltage_for`` (32), which the state records as v_amp."""
+        L, h = self.layout, self.h
+        x_new, M_hem, _ = self.hem.update(s[L.x], H_new, h)
+        v_mean = self.coil.voltage_for(s[L.lam], s[L.i], h, H_new, M_new)
+        return self._advance(s, v_mean, v_mean, H_new, x_new, M_new), M_new - M_hem
+
     def _advance(self, s, v_end, v_mean, H_new, x_new, M_new):
         """The explicit part of a substep, given the end-of-substep field and HEM state."""
         L, h = self.layout, self.h

@@ -57,6 +57,13 @@ class CoilModel:
         step's mean voltage and the trapezoidal rule for the resistive drop."""
         return lam_k + dt * v_mean - 0.5 * dt * self.R * (i_k + i_new)
 
+    def voltage_for(self, lam_k, i_k, dt, H_new, M_new):
+        """The mean coil voltage over a step that takes the flux linkage from lam_k to
+        lambda(H_new, M_new): flux_after solved for v_mean. This is the paper's voltage
+        reconstruction (32), with L(M) di written as the change of the HEM's flux."""
+        i_new = self.current(H_new)
+        return (self.flux(H_new, M_new) - lam_k) / dt + 0.5 * self.R * (i_k + i_new)
+
     def flux_residual(self, lam_k, i_k, v_mean, dt, H_new, M_new):
         """Constitutive flux minus the flux balance's, in field units (A/m): zero on the
         true solution."""

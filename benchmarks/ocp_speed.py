@@ -1,0 +1,75 @@
+"""Speed of the direct solver (issue 3): build and solve time, iterations and NLP size at
+the paper's frequencies, growth with the horizon, warm starts through a sweep, and the
+whole `hocp solve --freq 1000 --periods 10` from process start to files written.
+
+Run:  python benchmarks/ocp_speed.py [--config oty77.yaml] [--skip-cli]
+
+Targets (issue 3): the 1 kHz, 10-period case under 2 s from process start; solve time
+at most linear in the horizon; warm starts cutting iterations. The script prints what it
+measures; it asserts nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+
+from hysteresis_ocp.config import load_config
+from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
+
+PAPER = [(100, 4.25), (200, 4.25), (300, 4.25), (500, 4.25), (700, 4.25), (1000, 10)]
+
+
+def row(label, ms, r):
+    print(f"{label:>22s} {ms.problem.N:6d} {ms.w0.size:7d} {ms.build_s:7.1f} {r.solve_s:8.1f} "
+          f"{r.iterations:5d} {1e3 * r.solve_s / max(r.iterations, 1):8.0f} "
+          f"{r.percent_rms_error:9.2e}  {r.status}", flush=True)
+
+
+def main():
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--config", default="oty77.yaml")
+    a.add_argument("--skip-cli", action="store_true")
+    args = a.parse_args()
+    cfg = load_config(args.config)
+    head = (f"{'case':>22s} {'N':>6s} {'vars':>7s} {'build s':>7s} {'solve s':>8s} {'iter':>5s} "
+            f"{'ms/iter':>8s} {'error %':>9s}  status")
+    print(f"config {cfg.name}, {cfg.numerics.substeps} substeps\n\nPaper frequencies (30 um):")
+    print(head)
+    for f, per in PAPER:
+        ms = MultipleShooting(tracking_problem(cfg, f, periods=per))
+        row(f"{f} Hz, {per:g} periods", ms, ms.solve())
+
+    print("\nHorizon at 1 kHz (solve time per sample should stay flat):")
+    print(head)
+    for per in (2, 5, 10, 20):
+        ms = MultipleShooting(tracking_problem(cfg, 1000, periods=per))
+        row(f"1 kHz, {per} periods", ms, ms.solve())
+
+    print("\nWarm start through an amplitude sweep at 500 Hz (same shape, 4.25 periods):")
+    print(head)
+    prev = prev_ms = None
+    for amp in (26e-6, 28e-6, 30e-6, 32e-6):
+        ms = MultipleShooting(tracking_problem(cfg, 500, amplitude=amp, periods=4.25),
+                              scale_like=prev_ms)
+        cold = ms.solve()
+        row(f"{amp * 1e6:g} um cold", ms, cold)
+        if prev is not None:
+            row(f"{amp * 1e6:g} um warm", ms, ms.solve(warm=prev))
+        prev, prev_ms = cold, ms
+
+    if not args.skip_cli:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "hysteresis_ocp.cli.main", "solve",
+                                   "--config", args.config, "--freq", "1000", "--periods", "10",
+                                   "--out", f"{tmp}/s", "--quiet"], capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+        print(f"\nhocp solve --freq 1000 --periods 10, process start to files written: "
+              f"{wall:.1f} s (exit {proc.returncode}; target 2 s)")
+
+
+if __name__ == "__main__":
+    main()
