@@ -105,7 +105,9 @@ def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(t
 def test_field_route_voltage_by_32_reproduces_the_field_with_an_ideal_amplifier():
     """With one substep and an amplifier without lag, the DAC voltage reconstructed by
     (32) from the optimal field drives the voltage-input model along the same path."""
-    cfg = variant(**SMALL, numerics={"substeps": 1},
+    # 30 Newton iterations: on this 2 x 8 grid one kernel flip is steep enough that the
+    # simulator's default 8 stop 5 mA short (a known limit of the coil solve, see notes)
+    cfg = variant(**SMALL, numerics={"substeps": 1, "coil_newton_iterations": 30},
                   rig={"amplifier": {"gain_V_per_V": 17.0, "bandwidth_Hz": 1e9}})
     act = Actuator(cfg, quantize=False)
     r = MultipleShooting(tracking_problem(cfg, 1000, periods=1, actuator=act, route="field")).solve()
@@ -125,3 +127,13 @@ def test_field_route_on_the_real_amplifier_costs_tracking():
     assert field.percent_rms_error < 0.1 and volt.percent_rms_error < 0.1
     assert field.replay_percent_rms_error > 10 * volt.percent_rms_error
     assert "field input" in field.method and field.y_replay is not None and volt.y_replay is None
+    assert np.max(np.abs(field.u)) <= 10.0                  # the DAC range binds (32)'s voltage too
+
+
+def test_field_route_keeps_the_dac_range_when_the_reference_needs_more():
+    cfg = variant(**SMALL)
+    act = Actuator(cfg, quantize=False)
+    r = MultipleShooting(tracking_problem(cfg, 1000, amplitude=60e-6, periods=1, actuator=act,
+                                          route="field")).solve()
+    assert r.success
+    assert np.max(np.abs(r.u)) <= 10.0 * (1 + 1e-8) and np.max(np.abs(r.u)) > 9.9   # active

@@ -96,12 +96,19 @@ def test_a_folder_of_another_experiment_is_not_touched_without_force(tmp_path):
     ("sweep: {design.ocp.weights.R_per_V2_s: [-1.0]}\n", None,
      ["ocp.weights.R_per_V2_s", "greater than or equal to 0"]),
     ("sweep: {design.ocp.no_such_key: [1.0]}\n", None, ["ocp.no_such_key", "unknown key"]),
+    ("sweep: {design.ocp.reference.periods: [2.0]}\n", None, ["ocp.reference.periods", "no effect"]),
+    ("plant_overrides: {rig: {sample_rate_Hz: 20000.0}}\n", None, ["sample_rate_Hz", "equal"]),
 ])
 def test_malformed_experiment_files_give_one_line_naming_the_key(tmp_path, extra, cases, fragments):
     kw = {"extra": extra} if cases is None else {"extra": extra, "cases": cases}
     exp = experiment(tmp_path, **kw)
     assert_clean_error(hocp("run", str(exp), "--out", str(tmp_path / "res")), *fragments)
     assert not (tmp_path / "res").exists()
+
+
+def test_jobs_must_be_positive(tmp_path):
+    assert_clean_error(hocp("run", str(experiment(tmp_path)), "--jobs", "0",
+                            "--out", str(tmp_path / "res")), "--jobs 0", ">= 1")
 
 
 def test_bad_controller_and_missing_config(tmp_path):

@@ -8,6 +8,7 @@ import shutil
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from tqdm import tqdm
@@ -53,7 +54,7 @@ def run(args) -> int:
         plant = Path(args.plant)
         spec = exp.spec.model_copy(update={"plant": str(plant.resolve()) if plant.exists() else args.plant})
         exp = Experiment.from_spec(spec, path)
-    jobs = args.jobs or os.cpu_count() or 1
+    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
     if jobs < 1:
         raise InputError(f"--jobs {jobs}: must be >= 1")
     folder = Path(args.out or f"results/{exp.spec.name}")
@@ -66,20 +67,28 @@ def run(args) -> int:
     # longest first (samples ~ periods / frequency), so that the pool ends together
     todo.sort(key=lambda u: -u["periods"] / u["frequency_Hz"])
     spec_data = exp.spec.model_dump()
-    failures = []
+    interrupted = False
     if todo:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx)
+        bar = tqdm(total=len(todo), desc=exp.spec.name, unit="case", disable=args.quiet)
+        try:
             futures = [pool.submit(run_unit, spec_data, str(path), u, str(runs / u["id"]))
                        for u in todo]
-            bar = tqdm(total=len(futures), desc=exp.spec.name, unit="case", disable=args.quiet)
             for f in as_completed(futures):
                 rec = f.result()
                 if rec["status"] != "done":
-                    failures.append(rec)
                     bar.write(f"  {rec['id']}: FAILED ({rec['reason']})")
                 bar.update()
+        except (KeyboardInterrupt, BrokenProcessPool) as exc:
+            # keep what finished (each case's unit.json); the next start resumes
+            interrupted = "interrupted" if isinstance(exc, KeyboardInterrupt) else "a worker died"
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+        finally:
             bar.close()
+            pool.shutdown(wait=True, cancel_futures=True)
     records = tables.load_records(runs, [u["id"] for u in exp.units])
     table = tables.rows(records, exp.spec)
     tables.write_tables(folder, exp.spec.name, table, exp.spec, records)
@@ -93,6 +102,10 @@ def run(args) -> int:
     if not args.quiet:
         print((folder / f"{exp.spec.name}.md").read_text())
         print(f"wrote {folder}/ ({time.perf_counter() - t0:.1f} s)")
+    if interrupted:
+        print(f"hocp run: {interrupted}; {len(records) - len(failed)} of {len(records)} cases "
+              f"finished, tables written; run the same command again to resume", file=sys.stderr)
+        return 130
     if failed:
         print(f"hocp run: {len(failed)} of {len(records)} cases failed: "
               + "; ".join(f"{r['id']}: {r.get('reason', '')}" for r in failed), file=sys.stderr)
@@ -121,7 +134,10 @@ def _claim(folder: Path, exp: Experiment, force: bool) -> None:
     if folder.exists() and any(folder.iterdir()):
         if not (folder / io.MARKER).exists():
             raise InputError(f"--out {folder}: holds files hocp did not write; choose another --out")
-        same = manifest.exists() and json.loads(manifest.read_text()).get("digest") == exp.digest
+        try:
+            same = json.loads(manifest.read_text()).get("digest") == exp.digest
+        except (OSError, ValueError, AttributeError):
+            same = False
         if not same and not force:
             raise InputError(f"{folder}: holds results of a different experiment (or of an "
                              "earlier version of this file); pass --force to discard them or "

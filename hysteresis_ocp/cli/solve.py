@@ -66,9 +66,11 @@ def run(args) -> int:
     r = out.result
     problem = out.transcription.problem
     with folder as d:
-        io.write_csv(d / "control.csv", {"t_s": r.t, "V_dac_V": np.append(r.u, np.nan),
-                                          "i_A": r.i, "H_A_per_m": r.H, "y_pred_m": r.y,
-                                          "r_m": r.reference})
+        columns = {"t_s": r.t, "V_dac_V": np.append(r.u, np.nan), "i_A": r.i,
+                   "H_A_per_m": r.H, "y_pred_m": r.y, "r_m": r.reference}
+        if r.y_replay is not None:
+            columns["y_replay_m"] = r.y_replay
+        io.write_csv(d / "control.csv", columns)
         scipy.io.savemat(d / "control.mat", {"t_s": r.t, "V_dac_V": r.u, "i_A": r.i,
                                              "H_A_per_m": r.H, "y_pred_m": r.y,
                                              "r_m": r.reference, "Ts_s": 1 / cfg.rig.sample_rate_Hz})
@@ -88,9 +90,12 @@ def run(args) -> int:
                               "solve_s": s.solve_s, "percent_rms_error_predicted": s.percent_rms_error}
                              for w, s in out.stages],
             "config": cfg.model_dump()})
+        # on the field route, what its reconstructed voltage does, not the field path
+        y_shown = r.y if r.y_replay is None else r.y_replay
+        label = "predicted" if r.y_replay is None else "voltage (32) replayed"
         plots.signals(d / "solve.png", r.t, [
-            ("reference", r.reference * 1e6, "µm"), ("predicted", r.y * 1e6, "µm"),
-            ("error", (r.y - r.reference) * 1e6, "µm"), ("DAC", np.append(r.u, r.u[-1]), "V"),
+            ("reference", r.reference * 1e6, "µm"), (label, y_shown * 1e6, "µm"),
+            ("error", (y_shown - r.reference) * 1e6, "µm"), ("DAC", np.append(r.u, r.u[-1]), "V"),
             ("current", r.i, "A")],
             f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
     if not r.success:
@@ -98,7 +103,7 @@ def run(args) -> int:
               "are marked failed", file=sys.stderr)
         return 1
     if not r.reference_achieved:
-        print(f"hocp solve: IPOPT converged, but the predicted error {r.percent_rms_error:.3g} % "
+        print(f"hocp solve: IPOPT converged, but the predicted error {r.delivered_percent_rms_error:.3g} % "
               f"is above ocp.acceptable_error_percent {cfg.ocp.acceptable_error_percent:g} %: "
               "the reference is beyond what the actuator does within its bounds (stroke, "
               f"current, DAC range); results in {folder.path} are marked failed", file=sys.stderr)

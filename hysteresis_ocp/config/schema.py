@@ -207,8 +207,6 @@ class Weights(Section):
     P_per_m2: NonNeg = Field(0.0, description="terminal weight, 1/m^2")
     Rd_per_V2_s: NonNeg = Field(0.0, description="weight on the DAC input's change "
                                 "between samples, 1/(V^2 s): sum_k dt Rd (u_k - u_k-1)^2")
-    R_current_per_A2_s: NonNeg = Field(1e-6, description="input weight of the field route "
-                                       "(ocp.input: field) on the coil current, 1/(A^2 s)")
 
 
 class Reference(Section):

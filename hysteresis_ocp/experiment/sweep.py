@@ -33,7 +33,9 @@ from ..control.pi import PIGains
 from ..errors import check_frequency
 from ..metrics import percent_rms_error
 from ..ocp import MultipleShooting, tracking_problem
+from ..ocp.continuation import solve_with_continuation, stage_configs
 from ..plant import Actuator
+from ..plant.actuator import sensor_noise
 from . import io
 
 NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -97,6 +99,9 @@ class ExperimentSpec(_Spec):
                 raise ValueError(f"{k!r}: keys are design.<key path> or plant.<key path>")
             if not vals:
                 raise ValueError(f"{k!r}: needs at least one value")
+            if ".ocp.reference." in k or k.startswith("plant.ocp.") or k.startswith("plant.control."):
+                raise ValueError(f"{k!r}: has no effect here (the cases set the reference; the "
+                                 "optimizer and the PI gains use the design config)")
         return v
 
 
@@ -122,16 +127,25 @@ class Experiment:
     @classmethod
     def from_spec(cls, spec: ExperimentSpec, path: Path) -> "Experiment":
         exp = cls(spec, path)
+        dumps = []
         for u in exp.units:                  # every config of every unit is valid, up front
-            exp.configs(u)
-            check_frequency(u["frequency_Hz"], exp.configs(u)[0].rig.sample_rate_Hz,
-                            f"{path}: cases: frequency_Hz")
+            design, plant = exp.configs(u)
+            rates = design.rig.sample_rate_Hz, plant.rig.sample_rate_Hz
+            if rates[0] != rates[1]:
+                raise ConfigError(f"{path}: design and plant rig.sample_rate_Hz differ "
+                                  f"({rates[0]:g} and {rates[1]:g} Hz); they must be equal")
+            check_frequency(u["frequency_Hz"], rates[0], f"{path}: cases: frequency_Hz")
+            if any(c != "pi" for c in spec.controllers):
+                stage_configs(design)        # a design kernel the optimizer can take
+            dumps.append([design.model_dump(), plant.model_dump()])
+        exp._dumps = dumps
         return exp
 
     @property
     def digest(self) -> str:
-        """Identifies what the experiment computes (its validated content)."""
-        text = json.dumps(self.spec.model_dump(), sort_keys=True, default=str)
+        """Identifies what the experiment computes: its validated content and the full
+        design and plant config of every case (an edited config file changes it)."""
+        text = json.dumps([self.spec.model_dump(), self._dumps], sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def _units(self) -> list[dict]:
@@ -208,13 +222,18 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
                                    unit["periods"], actuator=design_act)
         lead, r = problem.lead_in, problem.reference
         n = problem.N
-        seed = [spec.noise_seed, int(hashlib.sha256(unit["id"].encode()).hexdigest()[:8], 16)]
-        noise = _noise(plant, n, seed)
+        seed = [plant.rig.noise.seed, spec.noise_seed,
+                int(hashlib.sha256(unit["id"].encode()).hexdigest()[:8], 16)]
+        noise = sensor_noise(plant.rig.noise, n, np.random.default_rng(seed))
         gains = PIGains.from_config(design)
         needs_ocp = any(c != "pi" for c in spec.controllers)
         u_star = None
         if needs_ocp:
-            sol = MultipleShooting(problem).solve()
+            if len(stage_configs(design)) > 1:    # a continuation in the smoothing first
+                sol = solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
+                                              unit["periods"]).result
+            else:
+                sol = MultipleShooting(problem).solve()
             record["ocp"] = {"status": sol.status, "success": sol.success,
                              "reference_achieved": sol.reference_achieved,
                              "iterations": sol.iterations, "build_s": sol.build_s,
@@ -225,7 +244,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
                 u_star = sol.u
             else:
                 why = (f"IPOPT: {sol.status}" if not sol.success else
-                       f"predicted error {sol.percent_rms_error:.3g} % above ocp.acceptable_error_percent")
+                       f"predicted error {sol.delivered_percent_rms_error:.3g} % above "
+                       "ocp.acceptable_error_percent")
                 record["ocp"]["reason"] = why
         # the rod rests over the lead-in under PI; the hybrid feeds back about the optimal
         # trajectory there (its predicted output), and about the reference from t = 0
@@ -263,14 +283,6 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
     io.write_json(out / ".unit.json.tmp", record)
     (out / ".unit.json.tmp").replace(out / "unit.json")      # last, atomically: "finished"
     return record
-
-
-def _noise(cfg: ActuatorConfig, n: int, seed) -> np.ndarray:
-    """ADC noise (V) for one unit: the rig's rms levels, a stream of the unit's own (the
-    same for every controller of the unit, independent of the order units run in)."""
-    nz = cfg.rig.noise
-    rng = np.random.default_rng(seed)
-    return rng.standard_normal((2, n)) * np.array([[nz.displacement_V_rms], [nz.current_V_rms]])
 
 
 __all__ = ["CONTROLLERS", "Experiment", "ExperimentSpec", "run_unit"]

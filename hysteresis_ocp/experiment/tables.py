@@ -86,18 +86,18 @@ def figures(folder: Path, runs: Path, records: list[dict], spec) -> list[str]:
     y_col = "y_meas_m" if spec.error_on == "measurement" else "y_m"
     written = []
     plots.tracking_grid(folder / "figure9_tracking.png", [
-        (f"{r['frequency_Hz']:g} Hz", traces[r["id"]], y_col) for r in done],
+        (r["id"], traces[r["id"]], y_col) for r in done],
         {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: tracking and error")
     written.append("figure9_tracking.png")
     top = sorted(done, key=lambda r: r["frequency_Hz"])
     last = top[-1]
     plots.tracking_grid(folder / "figure10_zoom.png", [
-        (f"{last['frequency_Hz']:g} Hz, last two periods", traces[last["id"]], y_col)],
+        (f"{last['id']}, last two periods", traces[last["id"]], y_col)],
         {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: zoom",
         window=2 / last["frequency_Hz"])
     written.append("figure10_zoom.png")
     plots.currents(folder / "figure11_currents.png", [
-        (f"{r['frequency_Hz']:g} Hz", traces[r["id"]]) for r in top[-2:]],
+        (r["id"], traces[r["id"]]) for r in top[-2:]],
         {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: current inputs")
     written.append("figure11_currents.png")
     return written

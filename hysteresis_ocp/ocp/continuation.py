@@ -27,8 +27,9 @@ class ContinuationResult:
     transcription: MultipleShooting | None = None
 
     @property
-    def success(self) -> bool:
-        return self.result.success
+    def usable(self) -> bool:
+        """IPOPT converged and the reference was reached (see OCPResult.usable)."""
+        return self.result.usable
 
 
 def stage_configs(cfg: ActuatorConfig) -> list[tuple[float, ActuatorConfig]]:

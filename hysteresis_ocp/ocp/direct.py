@@ -49,7 +49,7 @@ class MultipleShooting:
         # residuals per stage: flux balance and magnetization per substep; on the field
         # route the magnetizations, and the current straight between samples (a voltage
         # held over the sample cannot make any other within-sample path)
-        self.res_kinds = (["M"] * self.m + ["H"] * (self.m - 1) if self.field_route
+        self.res_kinds = (["M"] * self.m + ["H"] * (self.m - 1) + ["u"] if self.field_route
                           else ["H", "M"] * self.m)
         self.step = self._step_function()
         self._guess = self._initial_guess()
@@ -59,21 +59,25 @@ class MultipleShooting:
     # --- model -----------------------------------------------------------------------
     def _step_function(self) -> ca.Function:
         """(s, u, H[m], M[m]) -> (s_next, residuals): one sample, SX; residuals are
-        (flux balance, magnetization defect) per substep, or on the field route (where u
-        is unused and fixed at 0) the magnetization defect only."""
+        (flux balance, magnetization defect) per substep, or on the field route the
+        magnetization defects, the straight current and u = the DAC voltage (32) needs."""
         act = self.act
         s0, u = ca.MX.sym("s", self.ns), ca.MX.sym("u")
         H, M = ca.MX.sym("H", self.m), ca.MX.sym("M", self.m)
-        s, res = s0, []
+        s, res, v_coil = s0, [], 0
         for j in range(self.m):
             if self.field_route:
                 s, r = act.substep_given_current(s, H[j], M[j])
+                v_coil += s[act.layout.v_amp] / self.m      # (32), this substep's share
             else:
                 s, r = act.substep_given_field(s, u, H[j], M[j])
             res.append(r)
         if self.field_route:
             H0 = act.coil.field(s0[act.layout.i])
             res += [H[j] - (H0 + (j + 1) / self.m * (H[-1] - H0)) for j in range(self.m - 1)]
+            # the DAC voltage: the sample's mean coil voltage over the amplifier gain (its
+            # lag ignored, as in the paper); bounded by the DAC range like the voltage route's
+            res.append(u - v_coil / act.cfg.rig.amplifier.gain_V_per_V)
         f = ca.Function("ms_step", [s0, u, H, M], [s, ca.vertcat(*res)])
         return f.expand()
 
@@ -108,7 +112,7 @@ class MultipleShooting:
         sp, v = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv)
         Ms = self.s_scale[self.act.layout.M]
         s_next, res = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE, v[1 + m:1 + 2 * m] * Ms)
-        res_scale = ca.DM([{"H": FIELD_SCALE, "M": Ms}[k] for k in self.res_kinds])
+        res_scale = ca.DM([{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds])
         c = ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
         z, lam = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
         stage = ca.Function("stage", [sp, v], [c])
@@ -147,8 +151,6 @@ class MultipleShooting:
         dU = U[1:] - U[:-1]
         J = (0.5 * p.dt * (p.Q * ca.sumsqr(e) + p.R * ca.sumsqr(U) + p.Rd * ca.sumsqr(dU))
              + 0.5 * p.P * e[-1] ** 2)
-        if self.field_route:
-            J += 0.5 * p.dt * p.R_current * ca.sumsqr(S[act.layout.i, :])
         self.J_scale = 0.5 * p.Q * p.dt * N * max(np.max(np.abs(p.reference)), 1e-9) ** 2 or 1.0
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
@@ -194,7 +196,7 @@ class MultipleShooting:
         self.ubg = np.concatenate([np.zeros(nc * N),
                                    [p.current_rms ** 2] if extra else np.zeros(0)])
         lb, ub = -np.inf * np.ones((nv, N)), np.inf * np.ones((nv, N))
-        lb[0], ub[0] = (0.0, 0.0) if self.field_route else (-p.u_max, p.u_max)
+        lb[0], ub[0] = -p.u_max, p.u_max
         # substep fields within the current bound too (where the reduced HEM is valid)
         lb[1:1 + m] = float(act.coil.field(-p.current_peak)) / FIELD_SCALE
         ub[1:1 + m] = float(act.coil.field(p.current_peak)) / FIELD_SCALE
@@ -202,8 +204,7 @@ class MultipleShooting:
         lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
         ub[i_row] = p.current_peak / self.s_scale[act.layout.i]
         self.lbw, self.ubw = lb.ravel("F"), ub.ravel("F")
-        u0 = np.zeros_like(g["u"]) if self.field_route else g["u"]
-        self.w0 = np.vstack([u0[None, :], g["H"] / FIELD_SCALE,
+        self.w0 = np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
                              g["M"] / self.s_scale[act.layout.M],
                              g["S"] / self.s_scale[:, None]]).ravel("F")
         ip = act.cfg.ocp.ipopt
@@ -220,8 +221,7 @@ class MultipleShooting:
             detail = str(exc).strip().splitlines()[-1]
             raise ConfigError(f"ocp.ipopt.options: IPOPT refused the options ({detail})") from None
         Y = ca.mtimes(C_full, S)
-        self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y,
-                                                   V[1 + m:head, :] * self.s_scale[act.layout.M]])
+        self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y])
 
     def _warm_solver(self):
         if not hasattr(self, "_warm"):
@@ -244,16 +244,14 @@ class MultipleShooting:
         sol = solver(**args)
         solve_s = time.perf_counter() - t0
         stats = solver.stats()
-        U, S, H, Y, Msub = (np.array(v) for v in self._unpack(sol["x"]))
+        U, S, H, Y = (np.array(v) for v in self._unpack(sol["x"]))
         s0 = p.prepared.state
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
         y0 = (p.C_out @ s0[act.layout.z]).item()
         y = np.concatenate([[y0], Y.ravel()]) - p.y_offset
         error = percent_rms_error(y[p.tracked], p.reference)
-        u, replay = U.ravel(), {}
-        if self.field_route:
-            u = self._reconstructed_dac(S, H, Msub)
-            replay = self._replay(u)
+        u = U.ravel()
+        replay = self._replay(u) if self.field_route else {}
         judged = replay.get("replay_percent_rms_error", error)
         return OCPResult(
             t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
@@ -268,25 +266,11 @@ class MultipleShooting:
             warm={"x": np.array(sol["x"]).ravel(), "lam_x": np.array(sol["lam_x"]).ravel(),
                   "lam_g": np.array(sol["lam_g"]).ravel()})
 
-    def _reconstructed_dac(self, S, H, Msub) -> np.ndarray:
-        """The field route's DAC voltage: per substep the coil voltage (32) that the
-        optimal field and magnetization need, averaged over the sample and divided by the
-        amplifier gain (its 20 kHz lag ignored, as in the paper)."""
-        act, coil, L = self.act, self.act.coil, self.act.layout
-        s0 = self.problem.prepared.state
-        lam = np.concatenate([[s0[L.lam]], S[L.lam, :-1]])
-        i = np.concatenate([[s0[L.i]], S[L.i, :-1]])
-        V = np.zeros(self.problem.N)
-        for j in range(self.m):
-            V += coil.voltage_for(lam, i, act.h, H[j], Msub[j]) / self.m
-            lam, i = coil.flux(H[j], Msub[j]), coil.current(H[j])
-        return V / act.cfg.rig.amplifier.gain_V_per_V
-
     def _replay(self, u) -> dict:
-        """The reconstructed voltage (within the DAC range) driving the design model with
-        its coil and amplifier: what the paper's route delivers."""
+        """The reconstructed voltage driving the design model with its coil and
+        amplifier: what the paper's route delivers."""
         p, act = self.problem, self.act
-        sim = act.simulate(np.clip(u, -p.u_max, p.u_max), s0=p.prepared.state, keep_states=True)
+        sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
         y = (p.C_out @ sim.states[act.layout.z]).ravel() - p.y_offset
         return {"y_replay": y, "replay_percent_rms_error": percent_rms_error(y[p.tracked], p.reference)}
 

@@ -19,7 +19,7 @@ class TrackingProblem:
 
     ``input`` "voltage": the DAC voltage is optimized with the coil and amplifier in
     the model; "field": the field is (the paper's route) and the voltage is reconstructed
-    afterwards by (32), weighted by R_current on the coil current.
+    by (32) within the DAC range (R and Rd then weigh that voltage).
 
     The drive may start ``lead_in`` samples before t = 0: the reference is not tracked
     there, so the rod can be brought up to the reference's initial velocity (a sine
@@ -44,7 +44,6 @@ class TrackingProblem:
     lead_in: int = 0
     output: str = "displacement"
     input: str = "voltage"
-    R_current: float = 0.0
 
     @property
     def C_out(self) -> np.ndarray:
@@ -108,6 +107,11 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
     if reference.size < 3:
         raise InputError(f"--periods: the horizon must span at least 2 samples of "
                          f"{act.dt:g} s")
+    route = o.input if route is None else route
+    if route not in ("voltage", "field"):
+        raise InputError(f"--input {route!r}: must be 'voltage' or 'field'")
+    if o.output not in ("displacement", "measurement"):
+        raise InputError(f"ocp.output {o.output!r}: must be 'displacement' or 'measurement'")
     rating = cfg.coil.current_rating_A_rms
     lead = int(round(o.reference.lead_in_s / act.dt))
     return TrackingProblem(
@@ -117,5 +121,5 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
         current_peak=o.current_peak_A or math.sqrt(2) * rating,
         current_rms=rating if o.rms_current_bound else None,
         Rd=o.weights.Rd_per_V2_s, lead_in=lead, output=o.output,
-        input=o.input if route is None else route, R_current=o.weights.R_current_per_A2_s)
+        input=route)
 

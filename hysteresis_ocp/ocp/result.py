@@ -29,7 +29,7 @@ class OCPResult:
     build_s: float
     solve_s: float
     percent_rms_error: float
-    reference_achieved: bool = True
+    reference_achieved: bool
     method: str = "direct multiple shooting (IPOPT)"
     # the field route: its voltage (32) replayed on the design model, and that error
     y_replay: np.ndarray | None = field(default=None, repr=False)
@@ -40,3 +40,16 @@ class OCPResult:
     @property
     def usable(self) -> bool:
         return self.success and self.reference_achieved
+
+    @property
+    def delivered_percent_rms_error(self) -> float:
+        """The error the returned input u gives on the design model: the prediction, or
+        on the field route the replay of its reconstructed voltage."""
+        if self.replay_percent_rms_error is not None:
+            return self.replay_percent_rms_error
+        return self.percent_rms_error
+
+    @property
+    def tracked(self) -> np.ndarray:
+        """Mask of the samples with a reference (t >= 0; False over the lead-in)."""
+        return ~np.isnan(self.reference)

@@ -30,6 +30,14 @@ from .structure import foh_discretize, magnetostrictive_force, structure_state_s
 OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas")
 
 
+def sensor_noise(nz, n: int, rng: np.random.Generator) -> np.ndarray:
+    """White noise at the two ADC inputs (V), shape (2, n), at the config's rig.noise
+    rms levels (displacement channel, current channel), drawn from ``rng``."""
+    if nz.displacement_V_rms == 0 and nz.current_V_rms == 0:
+        return np.zeros((2, n))
+    return rng.standard_normal((2, n)) * np.array([[nz.displacement_V_rms], [nz.current_V_rms]])
+
+
 class ModelRangeError(ValueError):
     """A run left the range in which the (reduced) model is valid."""
 
@@ -215,13 +223,9 @@ class Actuator:
         """Seeded sensor noise at the ADC inputs (V), shape (2, n): one stream per
         actuator, continued from call to call (the protocol and the drive that follows
         get different samples; the same sequence of calls gives the same numbers)."""
-        nz = self.cfg.rig.noise
-        if nz.displacement_V_rms == 0 and nz.current_V_rms == 0:
-            return np.zeros((2, n))
         if not hasattr(self, "_rng"):
-            self._rng = np.random.default_rng(nz.seed)
-        return (self._rng.standard_normal((2, n))
-                * np.array([[nz.displacement_V_rms], [nz.current_V_rms]]))
+            self._rng = np.random.default_rng(self.cfg.rig.noise.seed)
+        return sensor_noise(self.cfg.rig.noise, n, self._rng)
 
     def _check_window(self, H: np.ndarray) -> None:
         window = self.cfg.material.grid.field_window_A_per_m
