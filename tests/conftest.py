@@ -27,3 +27,14 @@ def default_cfg():
 def linear_cfg():
     """Hysteresis off (reversible kernel), no magnetization protocol."""
     return variant(material={"kernel": "reversible"}, protocol={"magnetization": None})
+
+
+@pytest.fixture(scope="module")
+def quick_config(tmp_path_factory):
+    """A config file: the default actuator with a small grid and no magnetization."""
+    d = tmp_path_factory.mktemp("cfg")
+    (d / "quick.yaml").write_text(
+        f"extends: {CONFIGS / 'oty77.yaml'}\nname: quick\n"
+        "material: {grid: {n_coercive: 4, n_interaction: 8}}\n"
+        "protocol: {magnetization: null}\n")
+    return d / "quick.yaml"

@@ -24,17 +24,6 @@ def assert_clean_error(proc, *fragments):
         assert f in lines[0], lines[0]
 
 
-@pytest.fixture(scope="module")
-def quick_config(tmp_path_factory):
-    """The default actuator with a small grid and no magnetization, for fast runs."""
-    d = tmp_path_factory.mktemp("cfg")
-    (d / "quick.yaml").write_text(
-        f"extends: {CONFIGS / 'oty77.yaml'}\nname: quick\n"
-        "material: {grid: {n_coercive: 4, n_interaction: 8}}\n"
-        "protocol: {magnetization: null}\n")
-    return d / "quick.yaml"
-
-
 def test_help_explains_every_option():
     out = hocp("simulate", "--help").stdout
     for opt in ("--config", "--plant", "--freq", "--input", "--amplitude", "--offset",

@@ -223,14 +223,8 @@ def test_perturbation_feedback_reduces_a_mismatched_feedforward_error_by_the_sen
 
 # --- command line --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def quick_plant(tmp_path_factory):
-    from conftest import CONFIGS
-    d = tmp_path_factory.mktemp("plant")
-    (d / "quick.yaml").write_text(
-        f"extends: {CONFIGS / 'oty77.yaml'}\nname: quick\n"
-        "material: {grid: {n_coercive: 4, n_interaction: 8}}\n"
-        "protocol: {magnetization: null}\n")
-    return d / "quick.yaml"
+def quick_plant(quick_config):
+    return quick_config
 
 
 @pytest.mark.parametrize("cmd, args, fragments", [

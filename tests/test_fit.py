@@ -5,8 +5,6 @@ errors for unusable data, and a fitted config that every command can load.
 Small grid (4 x 8), short recordings, the default two substeps (with a voltage the fit
 model solves the field inside each sample from the flux balance, as the plant does, and
 is the plant given the current; without one it interpolates)."""
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +18,8 @@ from hysteresis_ocp.fit.estimate import statistics
 from hysteresis_ocp.fit.report import report_text
 from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.protocol import run_drive
+from test_cli import assert_clean_error, hocp
 
-HOCP = [sys.executable, "-m", "hysteresis_ocp.cli.main"]
 QUICK = {"material": {"grid": {"n_coercive": 4, "n_interaction": 8}}}
 SMOOTH = ["force.a1_N_per_A_m", "material.coercive.median_A_per_m",
           "structure.lumped.damping_N_s_per_m"]
@@ -172,18 +170,6 @@ def test_bad_parameter_lists_are_refused(truth, clean, names, fragment):
     with pytest.raises(InputError) as err:
         Problem(truth, names, clean, use_voltage=False)
     assert fragment in str(err.value)
-
-
-def hocp(*args, cwd):
-    return subprocess.run([*HOCP, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
-
-
-def assert_clean_error(proc, *fragments):
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    for f in fragments:
-        assert f in lines[0], lines[0]
 
 
 @pytest.fixture(scope="module")

@@ -211,8 +211,10 @@ class MultipleShooting:
         opts = {"ipopt.max_iter": ip.max_iter, "ipopt.tol": ip.tol,
                 "ipopt.print_level": ip.print_level, "print_time": False, "ipopt.sb": "yes",
                 "jac_g": self.jac_g, "hess_lag": self.hess_lag,
-                # AMD ordering: MUMPS's automatic choice was 5x slower on these KKT systems
-                "ipopt.mumps_pivot_order": 0,
+                # MUMPS ordering: AMD on short horizons (5x faster than MUMPS's automatic
+                # choice), METIS on long ones, where AMD's fill grows faster than N (per
+                # factorization at 435 samples: AMD 5 s, METIS 1.5 s; at 105: 0.4 s, 0.6 s)
+                "ipopt.mumps_pivot_order": 0 if N <= 200 else 5,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
         self._opts = opts
         try:
