@@ -1,0 +1,260 @@
+"""Indirect reference solver: the paper's optimality system (29)-(31), discretized on the
+direct solver's grid and solved by a quasi-Newton method on the field input.
+
+Same finite-dimensional problem as ``MultipleShooting`` on the field route: the control
+is the end-of-sample field H_k (A/m), k = 0..N-1; within a sample the field is straight
+from the sample's start, every substep's magnetization is the HEM's, and the state
+follows by ``Actuator.substep_given_current``; the DAC voltage u_k is the sample's mean
+coil voltage (32) over the amplifier gain. Eliminating the direct solver's equality
+constraints leaves exactly this reduced cost J(H) (27).
+
+* Forward sweep: one step function (s~_k, H_k) -> (s~_k+1, stage cost) with the state
+  augmented by the previous DAC voltage (for the Rd term), run with ``mapaccum``.
+* Backward sweep (the discrete form of (29)-(30)): lam_k = dF/ds^T lam_k+1 + dl/ds and
+  g_k = dF/dH^T lam_k+1 + dl/dH, one reverse-mode CasADi gradient of
+  lam_k+1' F + l per sample, run backwards with ``mapaccum``. ``adjoint="consistent"``
+  carries co-states for every state, moment fractions included: the exact gradient of
+  J. ``adjoint="paper"`` drops the fractions' co-states (their rows of lam set to 0 at
+  every sample): B(u) is then a static nonlinearity of the current field, as in (29)-(31),
+  and the fractions' memory is invisible to the gradient.
+* Quasi-Newton: L-BFGS-B (scipy) on the reduced cost with the adjoint gradient. Chosen
+  over Broyden on the stationarity residual g(H) = 0 because J is a scalar to minimize
+  (a line search on J globalizes it, Broyden's root finding has no merit function and
+  stores a dense N x N matrix), and because the current bound |i| <= current_peak is a box
+  on H, which L-BFGS-B projects onto exactly (the substep fields lie between sample
+  fields, so the box also bounds them, as the direct solver does).
+* Bounds out of reach: the DAC range and the rms current bound are not boxes on H. They
+  are checked on the result; a result that violates one is marked failed with the
+  violated bound in its status.
+"""
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import minimize
+
+from ..errors import InputError
+from ..metrics import percent_rms_error
+from .direct import _harmonic
+from .problem import TrackingProblem
+from .result import OCPResult
+
+FIELD_SCALE = 1e4        # A/m: the optimizer's variable is H / FIELD_SCALE
+ADJOINTS = ("consistent", "paper")
+
+
+class Indirect:
+    """Reduced-cost solver of a field-route :class:`TrackingProblem`; ``solve()`` returns
+    an OCPResult.
+
+    ``adjoint``: "consistent" (co-states for the HEM fractions, the exact gradient) or
+    "paper" (fractions' co-states dropped). ``max_iter``: L-BFGS-B iterations; ``tol``:
+    stop when the largest projected gradient component of the scaled cost (J over
+    J_scale, fields in units of FIELD_SCALE) is below it."""
+
+    def __init__(self, problem: TrackingProblem, adjoint: str = "consistent",
+                 max_iter: int = 5000, tol: float = 1e-9):
+        if problem.input != "field":
+            raise InputError("--method indirect: only the field input (--input field); the "
+                             "paper's indirect method optimizes the field")
+        if adjoint not in ADJOINTS:
+            raise InputError(f"adjoint {adjoint!r}: must be one of {', '.join(ADJOINTS)}")
+        t0 = time.perf_counter()
+        self.problem, self.adjoint = problem, adjoint
+        self.max_iter, self.tol = max_iter, tol
+        act = self.act = problem.actuator
+        self.m, self.ns = act.substeps, act.layout.size
+        self.n_aug = self.ns + 1                 # state and the previous DAC voltage
+        self._params = self._stage_parameters()
+        self._step = self._step_function()
+        self._forward = self._step.mapaccum("indirect_forward", problem.N)
+        self._backward = {a: self._adjoint_function(a).mapaccum(f"indirect_backward_{a}",
+                                                                problem.N)
+                          for a in ADJOINTS}
+        self.J_scale = (0.5 * problem.Q * problem.dt * problem.N
+                        * max(np.max(np.abs(problem.reference)), 1e-9) ** 2) or 1.0
+        self.build_s = time.perf_counter() - t0
+
+    # --- model -----------------------------------------------------------------------
+    def _step_function(self) -> ca.Function:
+        """(s~, H, p) -> (s~_next, l): one sample of the field route and its stage cost.
+
+        s~ = (plant state, DAC voltage of the previous sample); H the end-of-sample field
+        (A/m); p = (reference + offset at the sample's end (m), Q weight there (0 over the
+        lead-in), Rd weight (0 at the first sample), terminal weight P (last sample))."""
+        act, L, p, m = self.act, self.act.layout, self.problem, self.m
+        sa, H, par = ca.MX.sym("s", self.n_aug), ca.MX.sym("H"), ca.MX.sym("p", 4)
+        s, u_prev = sa[:self.ns], sa[self.ns]
+        H0 = act.coil.field(s[L.i])
+        v_coil = 0
+        for j in range(m):
+            Hj = H0 + (j + 1) / m * (H - H0)
+            _, M_hem, _ = act.hem.update(s[L.x], Hj, act.h)
+            s, _ = act.substep_given_current(s, Hj, M_hem)
+            v_coil += s[L.v_amp] / m          # (32), this substep's share
+        u = v_coil / act.cfg.rig.amplifier.gain_V_per_V
+        e = ca.mtimes(ca.DM(np.atleast_2d(p.C_out)), s[L.z]) - par[0]
+        l = (0.5 * p.dt * (par[1] * e ** 2 + p.R * u ** 2 + par[2] * (u - u_prev) ** 2)
+             + 0.5 * par[3] * e ** 2)
+        f = ca.Function("indirect_step", [sa, H, par], [ca.vertcat(s, u), l])
+        return f.expand()
+
+    def _adjoint_function(self, adjoint: str) -> ca.Function:
+        """(lam_next, s~, H, p) -> (lam, g): one sample of the backward sweep, from
+        CasADi's reverse mode of lam_next' F + l; ``adjoint="paper"`` zeroes the rows of
+        the moment fractions in lam."""
+        sa, H = ca.SX.sym("s", self.n_aug), ca.SX.sym("H")
+        par, lam_next = ca.SX.sym("p", 4), ca.SX.sym("lam", self.n_aug)
+        s_next, l = self._step(sa, H, par)
+        phi = ca.dot(lam_next, s_next) + l
+        lam = ca.gradient(phi, sa)
+        if adjoint == "paper":
+            keep = np.ones(self.n_aug)
+            keep[self.act.layout.x] = 0.0
+            lam = lam * ca.DM(keep)
+        return ca.Function(f"indirect_adjoint_{adjoint}", [lam_next, sa, H, par],
+                           [lam, ca.gradient(phi, H)])
+
+    def _stage_parameters(self) -> np.ndarray:
+        """The per-sample parameters p (4 x N) of the step function."""
+        p = self.problem
+        r = np.nan_to_num(p.reference_full[1:]) + p.y_offset
+        q = p.Q * p.tracked[1:]
+        rd = np.full(p.N, p.Rd)
+        rd[0] = 0.0
+        pw = np.zeros(p.N)
+        pw[-1] = p.P * p.tracked[-1]
+        return np.vstack([r, q, rd, pw])
+
+    # --- reduced cost ------------------------------------------------------------------
+    def _s0(self) -> np.ndarray:
+        return np.append(self.problem.prepared.state, 0.0)
+
+    def simulate(self, H) -> tuple[np.ndarray, np.ndarray, float]:
+        """(states s~ at samples 0..N (n_aug x N+1), DAC voltages (N), cost J) for
+        end-of-sample fields H (A/m, N values)."""
+        S, l = self._forward(self._s0(), np.reshape(H, (1, -1)), self._params)
+        S = np.hstack([self._s0()[:, None], np.array(S)])
+        return S, S[self.ns, 1:], float(np.sum(np.array(l)))
+
+    def cost(self, H) -> float:
+        """The reduced cost J(H) (27) of end-of-sample fields H (A/m)."""
+        return self.simulate(H)[2]
+
+    def gradient(self, H, adjoint: str | None = None) -> tuple[float, np.ndarray]:
+        """(J, dJ/dH) at fields H (A/m), dJ/dH in cost units per A/m, by a forward and a
+        backward sweep; ``adjoint`` overrides the solver's variant."""
+        S, _, J = self.simulate(H)
+        N = self.problem.N
+        back = self._backward[adjoint or self.adjoint]
+        rev = slice(None, None, -1)
+        _, g = back(np.zeros(self.n_aug), S[:, :N][:, rev], np.reshape(H, (1, -1))[:, rev],
+                    self._params[:, rev])
+        return J, np.array(g).ravel()[rev]
+
+    # --- solve -------------------------------------------------------------------------
+    def field_bounds(self) -> tuple[float, float]:
+        """The field (A/m) at -current_peak and +current_peak: the box on H."""
+        coil, ip = self.act.coil, self.problem.current_peak
+        return float(coil.field(-ip)), float(coil.field(ip))
+
+    def initial_guess(self) -> np.ndarray:
+        """End-of-sample fields (A/m): the first-harmonic inverse of the design model's
+        response to a probing field sine, within the box."""
+        p, act = self.problem, self.act
+        w = 2 * np.pi * p.frequency_Hz
+        k = np.arange(1, p.N + 1)
+        H_bias = act.coil.H_bias
+        di = 0.25 * p.current_peak
+        S, _, _ = self.simulate(H_bias + act.coil.n * di * np.sin(w * p.dt * k))
+        y = (p.C_out @ S[act.layout.z, 1:]).ravel()
+        gain = _harmonic(y, w, p.dt * k) / di
+        amp = min(np.max(np.abs(p.reference)) / abs(gain), 0.9 * p.current_peak)
+        i = amp * np.sin(w * p.dt * (k - p.lead_in) - np.angle(gain))
+        return np.clip(act.coil.field(i), *self.field_bounds())
+
+    def solve(self, H0=None) -> OCPResult:
+        """Minimize J over the fields by L-BFGS-B from ``H0`` (A/m; default the
+        first-harmonic guess). History per iteration in ``stats["history"]``."""
+        p, act = self.problem, self.act
+        H0 = self.initial_guess() if H0 is None else np.asarray(H0, float)
+        lo, hi = self.field_bounds()
+        last = {}
+
+        def fun(z):
+            J, g = self.gradient(z * FIELD_SCALE)
+            last.update(z=z.copy(), J=J, g=g)
+            return J / self.J_scale, g * FIELD_SCALE / self.J_scale
+
+        history = []
+        t0 = time.perf_counter()
+
+        def record(z):
+            J, g = (last["J"], last["g"]) if np.array_equal(z, last.get("z")) else \
+                self.gradient(z * FIELD_SCALE)
+            history.append({"iteration": len(history) + 1, "cost": J,
+                            "projected_gradient": _projected_norm(z, g * FIELD_SCALE / self.J_scale,
+                                                                  lo / FIELD_SCALE, hi / FIELD_SCALE),
+                            "time_s": time.perf_counter() - t0})
+
+        opt = minimize(fun, H0 / FIELD_SCALE, jac=True, method="L-BFGS-B", callback=record,
+                       bounds=[(lo / FIELD_SCALE, hi / FIELD_SCALE)] * p.N,
+                       options={"maxiter": self.max_iter, "maxfun": 4 * self.max_iter,
+                                "maxcor": 30, "ftol": 1e-15, "gtol": self.tol})
+        solve_s = time.perf_counter() - t0
+        H = opt.x * FIELD_SCALE
+        S, u, J = self.simulate(H)
+        _, g = self.gradient(H)
+        pg = _projected_norm(opt.x, g * FIELD_SCALE / self.J_scale, lo / FIELD_SCALE,
+                             hi / FIELD_SCALE)
+        converged = pg <= self.tol
+        i = S[act.layout.i]
+        y = (p.C_out @ S[act.layout.z]).ravel() - p.y_offset
+        error = percent_rms_error(y[p.tracked], p.reference)
+        status = f"{'converged' if converged else 'not converged'}: {opt.message}"
+        violated = self._violated_bounds(u, i)
+        if violated:
+            status += "; violates " + ", ".join(violated) + " (not bounds of this method)"
+        replay = self._replay(u)
+        judged = replay["replay_percent_rms_error"]
+        return OCPResult(
+            t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
+            status=status, success=bool(converged and not violated), iterations=int(opt.nit),
+            cost=J, build_s=self.build_s, solve_s=solve_s, percent_rms_error=error,
+            reference_achieved=judged <= act.cfg.ocp.acceptable_error_percent,
+            method=f"indirect: {self.adjoint} adjoint, L-BFGS-B on the reduced cost, "
+                   "field input, voltage by (32)",
+            stats={"history": history, "function_evaluations": int(opt.nfev),
+                   "projected_gradient": pg, "scipy_message": str(opt.message),
+                   "adjoint": self.adjoint, "field_A_per_m": H},
+            **replay)
+
+    def _violated_bounds(self, u, i) -> list[str]:
+        p = self.problem
+        out = []
+        if np.max(np.abs(u)) > p.u_max:
+            out.append(f"the DAC range (|u| up to {np.max(np.abs(u)):.3g} V > {p.u_max:g} V)")
+        if p.current_rms is not None and np.sqrt(np.mean(i[1:] ** 2)) > p.current_rms * (1 + 1e-9):
+            out.append(f"the rms current bound ({np.sqrt(np.mean(i[1:] ** 2)):.3g} A > "
+                       f"{p.current_rms:g} A)")
+        return out
+
+    def _replay(self, u) -> dict:
+        """The reconstructed voltage on the design model with its coil and amplifier."""
+        p, act = self.problem, self.act
+        sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
+        y = (p.C_out @ sim.states[act.layout.z]).ravel() - p.y_offset
+        return {"y_replay": y,
+                "replay_percent_rms_error": percent_rms_error(y[p.tracked], p.reference)}
+
+
+def _projected_norm(z, g, lo, hi) -> float:
+    """Largest component of the gradient projected on the box (L-BFGS-B's own measure)."""
+    return float(np.max(np.abs(np.clip(z - g, lo, hi) - z)))
+
+
+def solve(problem: TrackingProblem, adjoint: str = "consistent") -> OCPResult:
+    """Build and solve a field-route tracking problem by the indirect method."""
+    return Indirect(problem, adjoint).solve()
