@@ -12,6 +12,8 @@ from ..config import load_config
 from ..errors import InputError, check_frequency
 from ..experiment import io, plots
 from ..ocp.continuation import solve_with_continuation
+from ..ocp.indirect import Indirect
+from ..ocp.problem import tracking_problem
 from .common import add_output_options
 
 HELP = """Optimal open-loop tracking (paper Section 4.2, eqs. 27-28) on the design config:
@@ -41,6 +43,11 @@ def add_parser(sub) -> None:
                         "ocp.input), or the field as the paper does and reconstruct the "
                         "voltage by (32); summary.json then also reports that voltage's "
                         "error replayed on the design model")
+    p.add_argument("--method", choices=["direct", "indirect"], default="direct",
+                   help="direct multiple shooting with IPOPT (default), or the paper's "
+                        "indirect method (adjoint sweeps, L-BFGS-B on the field; field input "
+                        "only, the DAC range and rms current only checked on the result, no "
+                        "continuation); summary.json then holds its iteration history")
     add_output_options(p)
     p.set_defaults(run=run)
 
@@ -49,7 +56,11 @@ def run(args) -> int:
     t_start = time.perf_counter()
     cfg = load_config(args.config)
     check_frequency(args.freq, cfg.rig.sample_rate_Hz)
-    route = args.input or cfg.ocp.input
+    indirect = args.method == "indirect"
+    route = args.input or ("field" if indirect else cfg.ocp.input)
+    if indirect and route != "field":
+        raise InputError(f"--method indirect --input {route}: the indirect method optimizes "
+                         "the field; use --input field")
     if args.amplitude is not None and not args.amplitude > 0:
         raise InputError(f"--amplitude {args.amplitude:g}: must be > 0 (micrometres)")
     if args.periods is not None and not args.periods > 0:
@@ -62,9 +73,16 @@ def run(args) -> int:
             print(f"  width {width:7.0f} A/m: {r.status}, {r.iterations} iterations, "
                   f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.4f} %", flush=True)
 
-    out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress, route)
-    r = out.result
-    problem = out.transcription.problem
+    if indirect:
+        problem = tracking_problem(cfg, args.freq, amplitude, args.periods, route=route)
+        r, stages, n_variables = Indirect(problem).solve(), [], problem.N
+    else:
+        out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress, route)
+        r, stages = out.result, out.stages
+        problem = out.transcription.problem
+        n_variables = out.transcription.w0.size
+    solver = "L-BFGS-B" if indirect else "IPOPT"
+    failed = "did not succeed" if indirect else "did not converge"   # indirect: or left a bound
     with folder as d:
         columns = {"t_s": r.t, "V_dac_V": np.append(r.u, np.nan), "i_A": r.i,
                    "H_A_per_m": r.H, "y_pred_m": r.y, "r_m": r.reference}
@@ -75,12 +93,13 @@ def run(args) -> int:
                                              "H_A_per_m": r.H, "y_pred_m": r.y,
                                              "r_m": r.reference, "Ts_s": 1 / cfg.rig.sample_rate_Hz})
         io.write_json(d / "summary.json", {
-            "success": r.usable, "ipopt_success": r.success, "status": r.status,
+            "success": r.usable, "ipopt_success": None if indirect else r.success,
+            "solver_success": r.success, "status": r.status,
             "reference_achieved": r.reference_achieved, "method": r.method,
             "input": route, "output": problem.output, "frequency_Hz": args.freq,
             "percent_rms_error_voltage_replayed": r.replay_percent_rms_error,
             "samples": int(r.u.size), "lead_in_samples": problem.lead_in,
-            "variables": int(out.transcription.w0.size),
+            "variables": int(n_variables),
             "iterations": r.iterations, "cost": r.cost,
             "percent_rms_error_predicted": r.percent_rms_error,
             "build_s": r.build_s, "solve_s": r.solve_s,
@@ -88,7 +107,8 @@ def run(args) -> int:
             "max_abs_V_dac_V": float(np.max(np.abs(r.u))), "max_abs_i_A": float(np.max(np.abs(r.i))),
             "continuation": [{"width_A_per_m": w, "status": s.status, "iterations": s.iterations,
                               "solve_s": s.solve_s, "percent_rms_error_predicted": s.percent_rms_error}
-                             for w, s in out.stages],
+                             for w, s in stages],
+            "iteration_history": r.stats.get("history") if indirect else None,
             "config": cfg.model_dump()})
         # on the field route, what its reconstructed voltage does, not the field path
         y_shown = r.y if r.y_replay is None else r.y_replay
@@ -99,11 +119,11 @@ def run(args) -> int:
             ("current", r.i, "A")],
             f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
     if not r.success:
-        print(f"hocp solve: IPOPT did not converge ({r.status}); results in {folder.path} "
+        print(f"hocp solve: {solver} {failed} ({r.status}); results in {folder.path} "
               "are marked failed", file=sys.stderr)
         return 1
     if not r.reference_achieved:
-        print(f"hocp solve: IPOPT converged, but the predicted error {r.delivered_percent_rms_error:.3g} % "
+        print(f"hocp solve: {solver} converged, but the predicted error {r.delivered_percent_rms_error:.3g} % "
               f"is above ocp.acceptable_error_percent {cfg.ocp.acceptable_error_percent:g} %: "
               "the reference is beyond what the actuator does within its bounds (stroke, "
               f"current, DAC range); results in {folder.path} are marked failed", file=sys.stderr)

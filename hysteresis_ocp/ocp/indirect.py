@@ -51,11 +51,15 @@ class Indirect:
 
     ``adjoint``: "consistent" (co-states for the HEM fractions, the exact gradient) or
     "paper" (fractions' co-states dropped). ``max_iter``: L-BFGS-B iterations; ``tol``:
-    stop when the largest projected gradient component of the scaled cost (J over
-    J_scale, fields in units of FIELD_SCALE) is below it."""
+    L-BFGS-B stops when the largest projected gradient component of the scaled cost (J
+    over J_scale, fields in units of FIELD_SCALE) is below it, or when J no longer
+    decreases at machine precision (the tracking error is a small difference of large
+    displacements, so J carries rounding of ~1e-12 relative near the optimum). Either
+    counts as converged only if the projected gradient has also dropped to ``rel_tol``
+    times its value at the start."""
 
     def __init__(self, problem: TrackingProblem, adjoint: str = "consistent",
-                 max_iter: int = 5000, tol: float = 1e-9):
+                 max_iter: int = 5000, tol: float = 1e-9, rel_tol: float = 1e-5):
         if problem.input != "field":
             raise InputError("--method indirect: only the field input (--input field); the "
                              "paper's indirect method optimizes the field")
@@ -63,7 +67,7 @@ class Indirect:
             raise InputError(f"adjoint {adjoint!r}: must be one of {', '.join(ADJOINTS)}")
         t0 = time.perf_counter()
         self.problem, self.adjoint = problem, adjoint
-        self.max_iter, self.tol = max_iter, tol
+        self.max_iter, self.tol, self.rel_tol = max_iter, tol, rel_tol
         act = self.act = problem.actuator
         self.m, self.ns = act.substeps, act.layout.size
         self.n_aug = self.ns + 1                 # state and the previous DAC voltage
@@ -177,7 +181,8 @@ class Indirect:
 
     def solve(self, H0=None) -> OCPResult:
         """Minimize J over the fields by L-BFGS-B from ``H0`` (A/m; default the
-        first-harmonic guess). History per iteration in ``stats["history"]``."""
+        first-harmonic guess). ``stats["history"]``: cost, projected gradient and time
+        at the start (iteration 0) and after every iteration."""
         p, act = self.problem, self.act
         H0 = self.initial_guess() if H0 is None else np.asarray(H0, float)
         lo, hi = self.field_bounds()
@@ -194,11 +199,12 @@ class Indirect:
         def record(z):
             J, g = (last["J"], last["g"]) if np.array_equal(z, last.get("z")) else \
                 self.gradient(z * FIELD_SCALE)
-            history.append({"iteration": len(history) + 1, "cost": J,
+            history.append({"iteration": len(history), "cost": J,
                             "projected_gradient": _projected_norm(z, g * FIELD_SCALE / self.J_scale,
                                                                   lo / FIELD_SCALE, hi / FIELD_SCALE),
                             "time_s": time.perf_counter() - t0})
 
+        record(H0 / FIELD_SCALE)                      # iteration 0: the start
         opt = minimize(fun, H0 / FIELD_SCALE, jac=True, method="L-BFGS-B", callback=record,
                        bounds=[(lo / FIELD_SCALE, hi / FIELD_SCALE)] * p.N,
                        options={"maxiter": self.max_iter, "maxfun": 4 * self.max_iter,
@@ -209,11 +215,13 @@ class Indirect:
         _, g = self.gradient(H)
         pg = _projected_norm(opt.x, g * FIELD_SCALE / self.J_scale, lo / FIELD_SCALE,
                              hi / FIELD_SCALE)
-        converged = pg <= self.tol
+        pg0 = history[0]["projected_gradient"]
+        converged = bool(opt.success) and pg <= max(self.tol, self.rel_tol * pg0)
         i = S[act.layout.i]
         y = (p.C_out @ S[act.layout.z]).ravel() - p.y_offset
         error = percent_rms_error(y[p.tracked], p.reference)
-        status = f"{'converged' if converged else 'not converged'}: {opt.message}"
+        status = (f"{'converged' if converged else 'not converged'}: {opt.message}, "
+                  f"projected gradient {pg:.2g} ({pg / pg0 if pg0 else 0:.2g} of the start's)")
         violated = self._violated_bounds(u, i)
         if violated:
             status += "; violates " + ", ".join(violated) + " (not bounds of this method)"
