@@ -15,7 +15,7 @@ constraints leaves exactly this reduced cost J(H) (27).
   lam_k+1' F + l per sample, run backwards with ``mapaccum``. ``adjoint="consistent"``
   carries co-states for every state, moment fractions included: the exact gradient of
   J. ``adjoint="paper"`` drops the fractions' co-states (their rows of lam set to 0 at
-  every sample): B(u) is then a static nonlinearity of the current field, as in (29)-(31),
+  every sample): B(u) is then a static nonlinearity of the present field, as in (29)-(31),
   and the fractions' memory is invisible to the gradient.
 * Quasi-Newton: L-BFGS-B (scipy) on the reduced cost with the adjoint gradient. Chosen
   over Broyden on the stationarity residual g(H) = 0 because J is a scalar to minimize
