@@ -256,3 +256,20 @@ def test_track_and_pi_design_write_their_files(quick_plant, tmp_path):
     assert d["designed"]["linearization"]["gain_margin"] == pytest.approx(2.0, rel=1e-6)
     for name in ("fig6_plant.png", "fig7_loop.png", "fig8_closed_loop.png", "swept_sine.csv"):
         assert (out / name).stat().st_size > 0
+
+
+def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_path):
+    """hocp solve's control.csv starts 0.5 ms before the reference; hocp track must start
+    the reference at its t = 0 (5 samples off would be a 90-degree phase error at 500 Hz)."""
+    sol = tmp_path / "sol"
+    p = hocp("solve", "--config", str(quick_plant), "--freq", "500", "--periods", "1",
+             "--amplitude", "10", "--out", str(sol), "--quiet")
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "ol"
+    p = hocp("track", "--freq", "500", "--amplitude", "10", "--controller", "open-loop",
+             "--feedforward", str(sol / "control.csv"), "--plant", str(quick_plant),
+             "--config", str(quick_plant), "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["lead_in_samples"] == 5
+    assert s["percent_rms_error_true"] < 0.5       # the design model itself, DAC quantized

@@ -13,6 +13,7 @@ from ..control.pi import pi_frequency_response
 from ..errors import InputError, check_frequency
 from ..experiment import io
 from ..control import plots
+from ..metrics import percent_rms_error
 from ..ocp.problem import sine_reference
 from ..plant import Actuator
 from .common import add_output_options, check_positive
@@ -200,7 +201,14 @@ def run_track(args) -> int:
         if args.periods is not None and round(args.periods / args.freq / dt) != n:
             raise InputError(f"--periods {args.periods:g}: {round(args.periods / args.freq / dt)} "
                              f"samples, but --feedforward has {n}")
-        r = args.amplitude * 1e-6 * np.sin(2 * np.pi * args.freq * dt * np.arange(n + 1))
+        # hocp solve's files start with a lead-in (rows at t < 0): the reference starts
+        # at t = 0; before it the rod rests (PI) or follows the predicted path (hybrid)
+        t = io.read_table(args.feedforward)["t_s"][:n + 1] if _has_time(args.feedforward) \
+            else dt * np.arange(n + 1)
+        r = np.where(t >= -1e-12, args.amplitude * 1e-6 * np.sin(2 * np.pi * args.freq * t), 0.0)
+        pred = io.read_table(args.feedforward).get("y_pred_m")
+        if controller == "hybrid" and pred is not None:
+            r = np.where(t >= -1e-12, r, pred[:n + 1])
     else:
         periods = 4.25 if args.periods is None else args.periods
         check_positive(periods, "--periods")
@@ -211,11 +219,13 @@ def run_track(args) -> int:
 
     res = ClosedLoop(Actuator(plant)).run(r, u_ff, gains, controller)
     s = res.signals
+    lead = int(np.sum(t < -1e-12)) if args.feedforward is not None else 0
     summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
                "freq_Hz": args.freq, "amplitude_m": args.amplitude * 1e-6,
-               "samples": int(r.size - 1), "gains": gains.as_dict(design.geometry.length_m),
-               "percent_rms_error_measured": res.percent_rms_error(True),
-               "percent_rms_error_true": res.percent_rms_error(False),
+               "samples": int(r.size - 1), "lead_in_samples": lead,
+               "gains": gains.as_dict(design.geometry.length_m),
+               "percent_rms_error_measured": percent_rms_error(s["y_meas"][lead:], r[lead:]),
+               "percent_rms_error_true": percent_rms_error(s["y"][lead:], r[lead:]),
                "max_abs_V_dac_V": float(np.nanmax(np.abs(s["V_dac"]))),
                "current_rms_A": float(np.sqrt(np.mean(s["i"] ** 2))),
                "current_rating_A_rms": plant.coil.current_rating_A_rms}
@@ -230,3 +240,8 @@ def run_track(args) -> int:
               f"{summary['percent_rms_error_measured']:.3g} % measured, "
               f"{summary['percent_rms_error_true']:.3g} % true)")
     return 0
+
+
+def _has_time(path) -> bool:
+    with open(path) as fh:
+        return "t_s" in fh.readline().strip().split(",")

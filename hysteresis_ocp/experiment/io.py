@@ -118,8 +118,11 @@ def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int =
         data, values = data[:-1], values[:-1]
     if data.shape[0] < min_samples:
         raise InputError(f"{path}: needs at least {min_samples} samples")
-    if not np.all(np.isfinite(data)):
-        raise InputError(f"{path}: contains NaN or infinite values")
+    # only the column used (and the time) must be finite: hocp's own files leave, e.g.,
+    # the reference empty over a lead-in
+    used = [header.index(column)] + ([header.index("t_s")] if "t_s" in header else [])
+    if not np.all(np.isfinite(data[:, used])):
+        raise InputError(f"{path}: column '{column}' (or t_s) contains NaN or infinite values")
     if "t_s" in header:
         steps = np.diff(data[:, header.index("t_s")])
         if np.max(np.abs(steps - dt)) > 1e-6 * dt:
