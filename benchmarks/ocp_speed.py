@@ -2,7 +2,7 @@
 the paper's frequencies, growth with the horizon, warm starts through a sweep, and the
 whole `hocp solve --freq 1000 --periods 10` from process start to files written.
 
-Run:  python benchmarks/ocp_speed.py [--config oty77.yaml] [--skip-cli]
+Run:  python benchmarks/ocp_speed.py [--config oty77.yaml] [--parts paper,horizon,warm,cli]
 
 Targets (issue 3): the 1 kHz, 10-period case under 2 s from process start; solve time
 at most linear in the horizon; warm starts cutting iterations. The script prints what it
@@ -31,28 +31,48 @@ def row(label, ms, r):
 def main():
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--config", default="oty77.yaml")
-    a.add_argument("--skip-cli", action="store_true")
+    a.add_argument("--parts", default="paper,horizon,warm,cli",
+                   help="comma-separated subset of paper,horizon,warm,cli")
     args = a.parse_args()
+    parts = set(args.parts.split(","))
     cfg = load_config(args.config)
     head = (f"{'case':>22s} {'N':>6s} {'vars':>7s} {'build s':>7s} {'solve s':>8s} {'iter':>5s} "
             f"{'ms/iter':>8s} {'error %':>9s}  status")
-    print(f"config {cfg.name}, {cfg.numerics.substeps} substeps\n\nPaper frequencies (30 um):")
+    print(f"config {cfg.name}, {cfg.numerics.substeps} substeps")
+    if "paper" in parts:
+        paper(cfg, head)
+    if "horizon" in parts:
+        horizon(cfg, head)
+    if "warm" in parts:
+        warm(cfg, head)
+    if "cli" in parts:
+        cli(args.config)
+
+
+def paper(cfg, head):
+    print("\nPaper frequencies (30 um):")
     print(head)
     for f, per in PAPER:
         ms = MultipleShooting(tracking_problem(cfg, f, periods=per))
         row(f"{f} Hz, {per:g} periods", ms, ms.solve())
 
+
+
+def horizon(cfg, head):
     print("\nHorizon at 1 kHz (solve time per sample should stay flat):")
     print(head)
     for per in (2, 5, 10, 20):
         ms = MultipleShooting(tracking_problem(cfg, 1000, periods=per))
         row(f"1 kHz, {per} periods", ms, ms.solve())
 
-    print("\nWarm start through an amplitude sweep at 500 Hz (same shape, 4.25 periods):")
+
+
+def warm(cfg, head):
+    print("\nWarm start through an amplitude sweep at 1 kHz (same shape, 2 periods):")
     print(head)
     prev = prev_ms = None
     for amp in (26e-6, 28e-6, 30e-6, 32e-6):
-        ms = MultipleShooting(tracking_problem(cfg, 500, amplitude=amp, periods=4.25),
+        ms = MultipleShooting(tracking_problem(cfg, 1000, amplitude=amp, periods=2),
                               scale_like=prev_ms)
         cold = ms.solve()
         row(f"{amp * 1e6:g} um cold", ms, cold)
@@ -60,15 +80,17 @@ def main():
             row(f"{amp * 1e6:g} um warm", ms, ms.solve(warm=prev))
         prev, prev_ms = cold, ms
 
-    if not args.skip_cli:
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "hysteresis_ocp.cli.main", "solve",
-                                   "--config", args.config, "--freq", "1000", "--periods", "10",
-                                   "--out", f"{tmp}/s", "--quiet"], capture_output=True, text=True)
-            wall = time.perf_counter() - t0
-        print(f"\nhocp solve --freq 1000 --periods 10, process start to files written: "
-              f"{wall:.1f} s (exit {proc.returncode}; target 2 s)")
+
+
+def cli(config):
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "hysteresis_ocp.cli.main", "solve",
+                               "--config", config, "--freq", "1000", "--periods", "10",
+                               "--out", f"{tmp}/s", "--quiet"], capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    print(f"\nhocp solve --freq 1000 --periods 10, process start to files written: "
+          f"{wall:.1f} s (exit {proc.returncode}; target 2 s)")
 
 
 if __name__ == "__main__":
