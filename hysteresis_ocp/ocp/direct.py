@@ -213,7 +213,8 @@ class MultipleShooting:
                 "jac_g": self.jac_g, "hess_lag": self.hess_lag,
                 # MUMPS ordering: AMD on short horizons (5x faster than MUMPS's automatic
                 # choice), METIS on long ones, where AMD's fill grows faster than N (per
-                # factorization at 435 samples: AMD 5 s, METIS 1.5 s; at 105: 0.4 s, 0.6 s)
+                # iteration's linear solves at 435 samples: AMD 5.7 s, METIS 1.9 s; at 105:
+                # 0.5 s, 0.6 s)
                 "ipopt.mumps_pivot_order": 0 if N <= 200 else 5,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
         self._opts = opts
