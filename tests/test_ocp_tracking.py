@@ -125,7 +125,8 @@ def test_field_route_on_the_real_amplifier_costs_tracking():
     volt = MultipleShooting(tracking_problem(cfg, 1000, periods=1, actuator=act)).solve()
     assert field.success and volt.success
     assert field.percent_rms_error < 0.1 and volt.percent_rms_error < 0.1
-    assert field.replay_percent_rms_error > 10 * volt.percent_rms_error
+    assert field.replay_percent_rms_error > 0.5                # measured 2.6 %
+    assert field.replay_percent_rms_error > 100 * volt.percent_rms_error
     assert "field input" in field.method and field.y_replay is not None and volt.y_replay is None
     assert np.max(np.abs(field.u)) <= 10.0                  # the DAC range binds (32)'s voltage too
 

@@ -203,10 +203,10 @@ def run_track(args) -> int:
                              f"samples, but --feedforward has {n}")
         # hocp solve's files start with a lead-in (rows at t < 0): the reference starts
         # at t = 0; before it the rod rests (PI) or follows the predicted path (hybrid)
-        t = io.read_table(args.feedforward)["t_s"][:n + 1] if _has_time(args.feedforward) \
-            else dt * np.arange(n + 1)
+        table = io.read_table(args.feedforward)
+        t = table["t_s"][:n + 1] if "t_s" in table else dt * np.arange(n + 1)
         r = np.where(t >= -1e-12, args.amplitude * 1e-6 * np.sin(2 * np.pi * args.freq * t), 0.0)
-        pred = io.read_table(args.feedforward).get("y_pred_m")
+        pred = table.get("y_pred_m")
         if controller == "hybrid" and pred is not None:
             r = np.where(t >= -1e-12, r, pred[:n + 1])
     else:
@@ -240,8 +240,3 @@ def run_track(args) -> int:
               f"{summary['percent_rms_error_measured']:.3g} % measured, "
               f"{summary['percent_rms_error_true']:.3g} % true)")
     return 0
-
-
-def _has_time(path) -> bool:
-    with open(path) as fh:
-        return "t_s" in fh.readline().strip().split(",")

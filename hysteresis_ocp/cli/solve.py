@@ -130,7 +130,7 @@ def run(args) -> int:
         return 1
     if not args.quiet:
         print(f"wrote {folder.path}/: control.csv, control.mat, summary.json, solve.png "
-              f"(predicted error {r.percent_rms_error:.4f} %, {r.iterations} iterations, "
+              f"(predicted error {r.delivered_percent_rms_error:.4f} %, {r.iterations} iterations, "
               f"{time.perf_counter() - t_start:.1f} s)")
     return 0
 
