@@ -2,14 +2,14 @@
 from __future__ import annotations
 
 from .config.loader import ConfigError
-from .plant.actuator import ModelRangeError
+from .plant.actuator import CoilSolveError, ModelRangeError
 
 
 class InputError(ValueError):
     """A bad argument or data file; the message names it and what is allowed."""
 
 
-USER_ERRORS = (ConfigError, InputError, ModelRangeError)
+USER_ERRORS = (ConfigError, InputError, ModelRangeError, CoilSolveError)
 
 
 def check_frequency(freq: float, sample_rate: float, option: str = "--freq") -> None:

@@ -57,7 +57,7 @@ def test_tracking_the_measurement_follows_the_sensor_chain():
     assert r.success and r.percent_rms_error < 0.1
     sim = act.simulate(r.u, s0=problem.prepared.state)
     y_meas = sim["y_meas"] - sim["y_meas"][0]      # unquantized, noise-free sensor chain
-    assert np.max(np.abs(y_meas - r.y)) < 5e-4 * np.ptp(r.y)    # the coil solve's tolerance
+    assert np.max(np.abs(y_meas - r.y)) < 1e-8 * np.ptp(r.y)    # 3e-12: one set of equations
     # the true displacement leads the measured one: tracking the wrong one is visible
     assert np.max(np.abs(sim["y"] - sim["y"][0] - r.y)) > 1e-2 * np.ptp(r.y)
 
@@ -105,9 +105,7 @@ def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(t
 def test_field_route_voltage_by_32_reproduces_the_field_with_an_ideal_amplifier():
     """With one substep and an amplifier without lag, the DAC voltage reconstructed by
     (32) from the optimal field drives the voltage-input model along the same path."""
-    # 30 Newton iterations: on this 2 x 8 grid one kernel flip is steep enough that the
-    # simulator's default 8 stop 5 mA short (a known limit of the coil solve, see notes)
-    cfg = variant(**SMALL, numerics={"substeps": 1, "coil_newton_iterations": 30},
+    cfg = variant(**SMALL, numerics={"substeps": 1},
                   rig={"amplifier": {"gain_V_per_V": 17.0, "bandwidth_Hz": 1e9}})
     act = Actuator(cfg, quantize=False)
     r = MultipleShooting(tracking_problem(cfg, 1000, periods=1, actuator=act, route="field")).solve()

@@ -162,3 +162,29 @@ def test_leaving_the_field_window_is_an_error():
     act = Actuator(cfg)
     with pytest.raises(ModelRangeError, match=r"field_window_A_per_m \[3e\+04, 5e\+04\]"):
         act.simulate(np.full(50, 1.0))
+
+
+def test_unsolved_coil_flux_balance_is_an_error_not_a_result():
+    """The sharp kernel pins the field at kernel flips; too few coil iterations leave the
+    flux balance unsolved, which the simulator refuses; enough iterations solve it, and
+    more change nothing."""
+    from hysteresis_ocp.plant.actuator import COIL_RESIDUAL_LIMIT, CoilSolveError
+
+    def run(iterations):
+        cfg = variant(material={"smoothing_width_A_per_m": None},
+                      protocol={"magnetization": None},
+                      numerics={"coil_newton_iterations": iterations})
+        act = Actuator(cfg)
+        return act.simulate(1.5 * np.sin(2 * np.pi * 300 * act.dt * np.arange(100)))
+
+    with pytest.raises(CoilSolveError, match="numerics.coil_newton_iterations = 2"):
+        run(2)
+    solved, more = run(30), run(60)
+    assert np.max(solved["coil_residual"]) <= COIL_RESIDUAL_LIMIT
+    assert np.max(np.abs(solved["y"] - more["y"])) <= 1e-6 * np.ptp(more["y"])
+
+
+def test_smooth_default_solves_the_coil_to_its_tolerance(default_cfg):
+    act = Actuator(variant(protocol={"magnetization": None}))
+    res = act.simulate(1.5 * np.sin(2 * np.pi * 1000 * act.dt * np.arange(60)))
+    assert np.max(res["coil_residual"]) < 1e-4       # RESIDUAL_TOL 1e-6 up to rounding

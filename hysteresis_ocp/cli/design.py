@@ -13,7 +13,6 @@ from ..control.pi import pi_frequency_response
 from ..errors import InputError, check_frequency
 from ..experiment import io
 from ..control import plots
-from ..metrics import percent_rms_error
 from ..ocp.problem import sine_reference
 from ..plant import Actuator
 from .common import add_output_options, check_positive
@@ -224,8 +223,8 @@ def run_track(args) -> int:
                "freq_Hz": args.freq, "amplitude_m": args.amplitude * 1e-6,
                "samples": int(r.size - 1), "lead_in_samples": lead,
                "gains": gains.as_dict(design.geometry.length_m),
-               "percent_rms_error_measured": percent_rms_error(s["y_meas"][lead:], r[lead:]),
-               "percent_rms_error_true": percent_rms_error(s["y"][lead:], r[lead:]),
+               "percent_rms_error_measured": res.percent_rms_error(True, start=lead),
+               "percent_rms_error_true": res.percent_rms_error(False, start=lead),
                "max_abs_V_dac_V": float(np.nanmax(np.abs(s["V_dac"]))),
                "current_rms_A": float(np.sqrt(np.mean(s["i"] ** 2))),
                "current_rating_A_rms": plant.coil.current_rating_A_rms}

@@ -195,7 +195,7 @@ class Numerics(Section):
 
     substeps: int = Field(2, ge=1, le=64, description="plant steps per rig sample "
                           "(the DAC holds its value over all of them)")
-    coil_newton_iterations: int = Field(8, ge=1, le=100, description="safeguarded Newton "
+    coil_newton_iterations: int = Field(30, ge=1, le=100, description="safeguarded Newton "
                                         "iterations of the implicit coil/HEM solve per step")
 
 

@@ -51,11 +51,12 @@ class ClosedLoopResult:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
 
-    def percent_rms_error(self, measured: bool = True) -> float:
-        """Eq. (35) with the square root, over t_0..t_n, on the measured (default) or
-        the true displacement."""
+    def percent_rms_error(self, measured: bool = True, start: int = 0) -> float:
+        """Eq. (35) with the square root over t_start..t_n, on the measured (default) or
+        the true displacement; ``start`` leaves out a lead-in (an optimal solve's
+        ``TrackingProblem.lead_in`` samples), which the reference does not define."""
         y = self["y_meas"] if measured else self["y"]
-        return percent_rms_error(y, self["r"])
+        return percent_rms_error(y[start:], self["r"][start:])
 
 
 class ClosedLoop:
@@ -146,7 +147,7 @@ class ClosedLoop:
         first = self.act.outputs_at(prep.state)
         first["y_meas"] = y_meas0
         sig = {k: np.concatenate([[first[k]], Y[2 + j]]) for j, k in enumerate(OUTPUTS)}
-        self.act._check_window(sig["H"])
+        self.act.check_signals(sig)
         sig["y"] = sig["y"] - prep.y_remnant
         sig["y_meas"] = sig["y_meas"] - prep.y_meas_remnant
         held = lambda v: np.append(v, np.nan)  # noqa: E731   one value per interval

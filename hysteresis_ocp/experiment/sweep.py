@@ -31,7 +31,6 @@ from ..config.schema import ActuatorConfig
 from ..control.closed_loop import CONTROLLERS, ClosedLoop
 from ..control.pi import PIGains
 from ..errors import check_frequency
-from ..metrics import percent_rms_error
 from ..ocp import MultipleShooting, tracking_problem
 from ..ocp.continuation import solve_with_continuation, stage_configs
 from ..plant import Actuator
@@ -258,7 +257,6 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
             ref = r_rest if ctl == "pi" else np.concatenate([sol.y[:lead], r])
             res = loop.run(ref, None if ctl == "pi" else u_star, gains=gains, controller=ctl,
                            noise=noise)
-            y = res["y_meas"] if spec.error_on == "measurement" else res["y"]
             t = res.t - lead * loop.dt
             io.write_csv(out / f"{ctl}.csv", {
                 "t_s": t, "r_m": np.where(t >= -1e-12, ref, np.nan), "y_meas_m": res["y_meas"],
@@ -266,9 +264,9 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
                 "i_A": res["i"], "H_A_per_m": res["H"]})
             record["runs"][ctl] = {
                 "status": "done",
-                "percent_rms_error": percent_rms_error(y[lead:], r),
-                "percent_rms_error_true": percent_rms_error(res["y"][lead:], r),
-                "percent_rms_error_measured": percent_rms_error(res["y_meas"][lead:], r),
+                "percent_rms_error": res.percent_rms_error(spec.error_on == "measurement", lead),
+                "percent_rms_error_true": res.percent_rms_error(False, lead),
+                "percent_rms_error_measured": res.percent_rms_error(True, lead),
                 "max_abs_i_A": float(np.max(np.abs(res["i"]))),
                 "max_abs_u_V": float(np.nanmax(np.abs(res["u"])))}
         failed = [c for c, v in record["runs"].items() if v["status"] != "done"]

@@ -27,7 +27,10 @@ from .coil import CoilModel
 from .material import build_hem
 from .structure import foh_discretize, magnetostrictive_force, structure_state_space
 
-OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas")
+OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas", "coil_residual")
+# largest flux residual (A/m) the coil solve may leave: 1e-5 of the field's range, a
+# current error below 0.2 mA, under the current ADC's resolution (0.46 mA)
+COIL_RESIDUAL_LIMIT = 1.0
 
 
 def sensor_noise(nz, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -40,6 +43,10 @@ def sensor_noise(nz, n: int, rng: np.random.Generator) -> np.ndarray:
 
 class ModelRangeError(ValueError):
     """A run left the range in which the (reduced) model is valid."""
+
+
+class CoilSolveError(ValueError):
+    """The coil's implicit flux balance was not solved to COIL_RESIDUAL_LIMIT."""
 
 
 @dataclass
@@ -138,8 +145,10 @@ class Actuator:
         """State after one sample and the sample's outputs (CasADi expressions)."""
         rig = self.cfg.rig
         u_held = chain.quantize(u, rig.dac) if self.quantize else u
+        residual = 0
         for _ in range(self.substeps):
-            s, _ = self._substep(s, u_held)
+            s, r = self._substep(s, u_held)
+            residual = ca.fmax(residual, ca.fabs(r))
         L = self.layout
         i, M, z = s[L.i], s[L.M], s[L.z]
         v_y = ca.mtimes(ca.DM(self.C_v), z) + noise[0]
@@ -147,18 +156,20 @@ class Actuator:
         if self.quantize:
             v_y, v_i = chain.quantize(v_y, rig.adc), chain.quantize(v_i, rig.adc)
         out = ca.vertcat(u_held, s[L.v_amp], i, self.coil.field(i), M,
-                         self.displacement(s), chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig))
+                         self.displacement(s), chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig),
+                         residual)
         return s, out
 
     def _substep(self, s, u_held):
         """One integration step of length h with the DAC output u_held (simulator: the
-        end-of-step field comes from the coil's Newton solve)."""
+        end-of-step field comes from the coil's Newton solve); also the flux residual
+        (A/m) that solve left."""
         L, h = self.layout, self.h
         v_end, v_mean = chain.amplifier_step(s[L.v_amp], u_held, self.cfg.rig.amplifier, h)
-        H_new, x_new, M_new = self.coil.solve_field(s[L.lam], s[L.i], s[L.M], v_mean, h,
-                                                    s[L.x], self.hem.update,
-                                                    self.newton_iterations)
-        return self._advance(s, v_end, v_mean, H_new, x_new, M_new), v_mean
+        H_new, x_new, M_new, r = self.coil.solve_field(s[L.lam], s[L.i], s[L.M], v_mean, h,
+                                                       s[L.x], self.hem.update,
+                                                       self.newton_iterations)
+        return self._advance(s, v_end, v_mean, H_new, x_new, M_new), r
 
     def substep_given_field(self, s, u_held, H_new, M_new=None):
         """(state after one substep, residuals) for a trial end-of-substep field.
@@ -235,13 +246,26 @@ class Actuator:
                 f"material.grid.field_window_A_per_m [{window[0]:.4g}, {window[1]:.4g}] in "
                 "which kernels may switch; widen the window (or set it to null)")
 
+    def check_signals(self, sig: dict) -> None:
+        """Refuse a run that left the model's field window or in which the coil's flux
+        balance was not solved (its numbers would be presented as a simulation)."""
+        self._check_window(sig["H"])
+        r = sig["coil_residual"]
+        k = int(np.argmax(r))
+        if r[k] > COIL_RESIDUAL_LIMIT:
+            raise CoilSolveError(
+                f"{self.cfg.name}: the coil's flux balance was left unsolved at sample {k} "
+                f"(residual {r[k]:.3g} A/m, limit {COIL_RESIDUAL_LIMIT:g}) after "
+                f"numerics.coil_newton_iterations = {self.newton_iterations}; raise it "
+                "(at most 100) or numerics.substeps")
+
     def outputs_at(self, s: np.ndarray) -> dict:
         """Noise-free outputs of a state (the sample-0 row of a run)."""
         L = self.layout
         y = float((self.C_y @ s[L.z]).item())
         return {"V_dac": 0.0, "V_amp": float(s[L.v_amp]), "i": float(s[L.i]),
                 "H": float(self.coil.field(s[L.i])), "M": float(s[L.M]), "y": y,
-                "y_meas": y, "i_meas": float(s[L.i])}
+                "y_meas": y, "i_meas": float(s[L.i]), "coil_residual": 0.0}
 
     def simulate(self, u_dac, s0=None, noise=None, chunk: int = 20000,
                  keep_states: bool = False) -> SimulationResult:
@@ -264,7 +288,7 @@ class Actuator:
                 states.append(np.array(S))
         Y = np.hstack(cols)
         sig = {k: Y[j] for j, k in enumerate(OUTPUTS)}
-        self._check_window(sig["H"])
+        self.check_signals(sig)
         sig["V_dac"] = np.append(sig["V_dac"][1:], np.nan)   # held over the following interval
         return SimulationResult(self.dt * np.arange(u.size + 1), sig, s,
                                 np.hstack(states) if keep_states else None)

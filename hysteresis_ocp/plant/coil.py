@@ -71,7 +71,8 @@ class CoilModel:
         return (self.flux(H_new, M_new) - lam_new) / self.flux_gain
 
     def solve_field(self, lam_k, i_k, M_k, v_mean, dt, x_k, update, iterations: int):
-        """End-of-step field H', and the HEM state x' and magnetization M' it implies.
+        """End-of-step field H', the HEM state x' and magnetization M' it implies, and the
+        flux residual (A/m) left at H', which says whether the iteration converged.
 
         ``update(x, H, dt) -> (x', M', dM'/dH)`` is the HEM step at a trial field. The
         start is the reversible prediction (no switching, slope 1 + chi); the residual's
@@ -114,7 +115,7 @@ class CoilModel:
         else:
             for _ in range(iterations):
                 state = iteration(*state, *ctx)
-        return state[0], state[5], state[6]
+        return state[0], state[5], state[6], state[3]
 
     def _conditional_iteration(self, iteration, state, ctx) -> ca.Function:
         """Function(flag, state..., ctx...) -> state: the iteration if flag, else identity."""
