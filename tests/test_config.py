@@ -50,6 +50,8 @@ def test_wrong_type_is_named():
     ({"material": {"tau_s": 0.0}}, "material.tau_s", "greater than 0"),
     ({"material": {"interaction": {"type": "normal", "std_A_per_m": -1.0}}},
      "material.interaction.std_A_per_m", "greater than 0"),
+    ({"ocp": {"ipopt": {"mu_strategy": "probing"}}}, "ocp.ipopt.mu_strategy",
+     "'monotone' or 'adaptive'"),
 ])
 def test_non_physical_values_name_key_and_range(sections, where, allowed):
     msg = bad(**sections)

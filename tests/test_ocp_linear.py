@@ -10,9 +10,13 @@ from hysteresis_ocp.plant import Actuator
 
 @pytest.fixture(scope="module", params=[0.0, 5e-4], ids=["no-lead-in", "lead-in"])
 def linear_solution(request):
+    # R = 1e-3, not the default 1e-6: with 1e-6 the inputs next to the lead-in are nearly
+    # free, and IPOPT's tolerance there, not the transcription, sets the agreement
+    # (2.4e-6 relative with the adaptive barrier update, 5.7e-7 with the monotone one)
     cfg = variant(material={"kernel": "reversible", "grid": {"n_coercive": 1, "n_interaction": 2}},
                   numerics={"substeps": 1}, protocol={"magnetization": None},
-                  ocp={"rms_current_bound": False, "ipopt": {"tol": 1e-12},
+                  ocp={"rms_current_bound": False, "weights": {"R_per_V2_s": 1e-3},
+                       "ipopt": {"tol": 1e-12},
                        "reference": {"lead_in_s": request.param}})
     act = Actuator(cfg, quantize=False)
     problem = tracking_problem(cfg, 1000, amplitude=10e-6, periods=4, actuator=act)
@@ -42,10 +46,10 @@ def test_linear_limit_equals_lq_solution(linear_solution):
     u_lq = lq_by_least_squares(act, problem)
     assert np.max(np.abs(u_lq)) < problem.u_max          # bounds inactive: a pure LQ problem
     lead, scale = problem.lead_in, np.max(np.abs(u_lq))
-    # measured 1.8e-9 without a lead-in, 5e-8 after one
-    assert np.max(np.abs(res.u[lead:] - u_lq[lead:])) <= 1e-6 * scale
-    # lead-in inputs act on the cost only through later samples: weakly determined (4e-6)
-    assert np.max(np.abs(res.u[:lead] - u_lq[:lead]), initial=0) <= 2e-5 * scale
+    # measured 3.6e-9 after a lead-in
+    assert np.max(np.abs(res.u[lead:] - u_lq[lead:])) <= 1e-7 * scale
+    # lead-in inputs act on the cost only through later samples: less determined (2.3e-8)
+    assert np.max(np.abs(res.u[:lead] - u_lq[:lead]), initial=0) <= 1e-6 * scale
 
 
 def test_predicted_displacement_is_what_the_simulator_does(linear_solution):

@@ -221,6 +221,9 @@ class Ipopt(Section):
     max_iter: int = Field(200, ge=1)
     tol: Pos = 1e-8
     print_level: int = Field(0, ge=0, le=12)
+    mu_strategy: Literal["monotone", "adaptive"] = Field(
+        "adaptive", description="barrier parameter update: adaptive (default; up to 2.4x "
+        "fewer iterations on the paper's cases, docs/ocp.md) or IPOPT's monotone")
     options: dict[str, Union[int, float, str]] = Field(
         default_factory=dict, description="further IPOPT options, passed as they are")
 
