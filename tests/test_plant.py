@@ -188,3 +188,30 @@ def test_smooth_default_solves_the_coil_to_its_tolerance(default_cfg):
     act = Actuator(variant(protocol={"magnetization": None}))
     res = act.simulate(1.5 * np.sin(2 * np.pi * 1000 * act.dt * np.arange(60)))
     assert np.max(res["coil_residual"]) < 1e-4       # RESIDUAL_TOL 1e-6 up to rounding
+
+
+def test_coil_solve_does_not_cycle_where_the_slope_jumps(default_cfg):
+    """A magnetization whose slope rises 7-20x across a narrow band (a heavy kernel flip,
+    as on coarse grids). In these cases the earlier rule (Newton whenever it stays inside
+    the bracket) cycled between two points on either side of the root and stopped
+    2.7e4-1.1e5 A/m short after 30 iterations; the safeguarded iteration reaches it."""
+    import casadi as ca
+    from hysteresis_ocp.plant.coil import CoilModel
+
+    act = Actuator(variant(protocol={"magnetization": None}))
+    coil, h = CoilModel(act.cfg, act.hem), act.h
+    cases = [  # flip amplitude A (A/m), width w (A/m), centre H0 (A/m), current (A), V
+        (2e4, 1e3, 30e3, -1.0, -100.0), (2e4, 1e3, 35e3, 0.0, -60.0),
+        (2e4, 1e3, 45e3, -1.0, 110.0), (6e4, 1e3, 30e3, 0.0, -100.0),
+        (6e4, 3e3, 35e3, 1.0, -140.0)]
+    for A, w, H0, i_k, v_mean in cases:
+        def update(x, H, dt, A=A, w=w, H0=H0):
+            t = ca.tanh((H - H0) / w)
+            return x, 3.3 * H + A * t, 3.3 + A / w * (1 - t ** 2)
+        H_k = coil.field(i_k)
+        M_k = float(update(None, H_k, h)[1])
+        lam_k = coil.flux(H_k, M_k)
+        H, _, M, r = coil.solve_field(ca.DM(lam_k), ca.DM(i_k), ca.DM(M_k), ca.DM(v_mean), h,
+                                      ca.DM([0.5]), update, 30)
+        balance = float(coil.flux_residual(lam_k, i_k, v_mean, h, H, M))
+        assert abs(balance) < 1e-6 and abs(float(r)) < 1e-6, (A, w, H0, i_k, v_mean, balance)

@@ -77,8 +77,11 @@ class CoilModel:
         ``update(x, H, dt) -> (x', M', dM'/dH)`` is the HEM step at a trial field. The
         start is the reversible prediction (no switching, slope 1 + chi); the residual's
         slope is at least 1 + dt R / (2 N A mu0 n) everywhere (vacuum flux and resistance;
-        the HEM only adds), which turns the first residual into a bracket; Newton steps
-        that leave the bracket are replaced by bisection. Up to ``iterations`` corrections
+        the HEM only adds), which turns the first residual into a bracket; a Newton step
+        that leaves the bracket or is not at most half the previous one is replaced by
+        bisection (as in rtsafe: near a kernel flip the residual's slope changes by 5x,
+        and plain Newton can cycle between two points on either side of the root, each
+        inside the shrinking bracket). Up to ``iterations`` corrections
         follow, each with one HEM evaluation; with MX arguments the remaining ones are
         skipped (a CasADi conditional) once the residual is below RESIDUAL_TOL.
         """
@@ -92,20 +95,23 @@ class CoilModel:
             x, M, dM = update(x_k, H, dt)
             return self.flux_residual(lam_k, i_k, v_mean, dt, H, M), 1 + dM + c_R, x, M
 
-        def iteration(H, lo, hi, r, d, _x, _M, x_k, lam_k, i_k, v_mean):
+        def iteration(H, lo, hi, r, d, _x, _M, last, x_k, lam_k, i_k, v_mean):
             step = r / d
             H_newton = H - step
-            inside = ca.logic_and(H_newton > lo, H_newton < hi)
+            newton = ca.logic_and(ca.logic_and(H_newton > lo, H_newton < hi),
+                                  ca.fabs(step) <= 0.5 * last)
             # below rounding the Newton point coincides with a bracket end: stay put
             settled = ca.fabs(step) <= 1e-13 * ca.fabs(H) + 1e-12
-            H = ca.if_else(settled, H, ca.if_else(inside, H_newton, 0.5 * (lo + hi)))
-            r, d, x, M = evaluate(H, x_k, lam_k, i_k, v_mean)
-            return H, ca.if_else(r < 0, H, lo), ca.if_else(r > 0, H, hi), r, d, x, M
+            H_next = ca.if_else(settled, H, ca.if_else(newton, H_newton, 0.5 * (lo + hi)))
+            last = ca.if_else(newton, ca.fabs(step), 0.5 * (hi - lo))
+            r, d, x, M = evaluate(H_next, x_k, lam_k, i_k, v_mean)
+            return (H_next, ca.if_else(r < 0, H_next, lo), ca.if_else(r > 0, H_next, hi),
+                    r, d, x, M, last)
 
         r, d, x, M = evaluate(H, x_k, lam_k, i_k, v_mean)
         lo = ca.if_else(r > 0, H - r / slope_min, H)
         hi = ca.if_else(r > 0, H, H - r / slope_min)
-        state = (H, lo, hi, r, d, x, M)
+        state = (H, lo, hi, r, d, x, M, 2 * (hi - lo))
         ctx = (x_k, lam_k, i_k, v_mean)
         if isinstance(H, ca.MX):
             body = self._conditional_iteration(iteration, state, ctx)
