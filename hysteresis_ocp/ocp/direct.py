@@ -209,7 +209,8 @@ class MultipleShooting:
                              g["S"] / self.s_scale[:, None]]).ravel("F")
         ip = act.cfg.ocp.ipopt
         opts = {"ipopt.max_iter": ip.max_iter, "ipopt.tol": ip.tol,
-                "ipopt.mu_strategy": ip.mu_strategy, "ipopt.print_level": ip.print_level, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.mu_strategy": ip.mu_strategy, "ipopt.print_level": ip.print_level,
+                "print_time": False, "ipopt.sb": "yes",
                 "jac_g": self.jac_g, "hess_lag": self.hess_lag,
                 # MUMPS ordering: AMD on short horizons (5x faster than MUMPS's automatic
                 # choice), METIS on long ones, where AMD's fill grows faster than N (per

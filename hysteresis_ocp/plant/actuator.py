@@ -155,9 +155,9 @@ class Actuator:
         v_i = chain.adc_from_current(i, rig) + noise[1]
         if self.quantize:
             v_y, v_i = chain.quantize(v_y, rig.adc), chain.quantize(v_i, rig.adc)
-        out = ca.vertcat(u_held, s[L.v_amp], i, self.coil.field(i), M,
-                         self.displacement(s), chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig),
-                         residual)
+        out = ca.vertcat(u_held, s[L.v_amp], i, self.coil.field(i), M, self.displacement(s),
+                         chain.displacement_from_adc(v_y, rig),
+                         chain.current_from_adc(v_i, rig), residual)
         return s, out
 
     def _substep(self, s, u_held):
