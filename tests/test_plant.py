@@ -215,3 +215,18 @@ def test_coil_solve_does_not_cycle_where_the_slope_jumps(default_cfg):
                                       ca.DM([0.5]), update, 30)
         balance = float(coil.flux_residual(lam_k, i_k, v_mean, h, H, M))
         assert abs(balance) < 1e-6 and abs(float(r)) < 1e-6, (A, w, H0, i_k, v_mean, balance)
+
+
+def test_first_row_is_measured_like_the_others():
+    """Row 0 of a run is what the ADCs read of the initial state: quantized like every
+    later row (it was the exact displacement and current before)."""
+    from hysteresis_ocp.plant import chain
+    act = Actuator(variant(protocol={"magnetization": None}))
+    res = act.simulate(0.2 * np.ones(3))
+    rig = act.cfg.rig
+    steps = {"y_meas": chain.lsb(rig.adc) * rig.probe.m_per_V / rig.signal_amplifier.gain_V_per_V,
+             "i_meas": chain.lsb(rig.adc) * rig.current_monitor.A_per_V}
+    assert abs(res["y"][0]) > 1e-7                       # a displacement the ADC must round
+    for name, step in steps.items():
+        counts = res[name] / step
+        assert np.allclose(counts, np.round(counts), rtol=0, atol=1e-6), (name, counts)

@@ -260,12 +260,18 @@ class Actuator:
                 "(at most 100) or numerics.substeps")
 
     def outputs_at(self, s: np.ndarray) -> dict:
-        """Noise-free outputs of a state (the sample-0 row of a run)."""
-        L = self.layout
+        """Noise-free outputs of a state (the sample-0 row of a run); the measurements
+        through the sensor chain and, like every later row, the ADCs' quantization."""
+        L, rig = self.layout, self.cfg.rig
         y = float((self.C_y @ s[L.z]).item())
+        v_y = float((self.C_v @ s[L.z]).item())
+        v_i = float(chain.adc_from_current(s[L.i], rig))
+        if self.quantize:
+            v_y, v_i = float(chain.quantize(v_y, rig.adc)), float(chain.quantize(v_i, rig.adc))
         return {"V_dac": 0.0, "V_amp": float(s[L.v_amp]), "i": float(s[L.i]),
                 "H": float(self.coil.field(s[L.i])), "M": float(s[L.M]), "y": y,
-                "y_meas": y, "i_meas": float(s[L.i]), "coil_residual": 0.0}
+                "y_meas": float(chain.displacement_from_adc(v_y, rig)),
+                "i_meas": float(chain.current_from_adc(v_i, rig)), "coil_residual": 0.0}
 
     def simulate(self, u_dac, s0=None, noise=None, chunk: int = 20000,
                  keep_states: bool = False) -> SimulationResult:
