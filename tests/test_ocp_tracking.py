@@ -44,9 +44,10 @@ def test_design_model_tracks_within_a_tenth_of_a_percent(default_1khz):
     assert np.max(np.abs(r.u)) <= problem.u_max
     assert np.max(np.abs(r.i)) <= problem.current_peak * (1 + 1e-9)
     assert np.mean(r.i[1:] ** 2) <= problem.current_rms ** 2 * (1 + 1e-9)
-    # what the simulator (Newton coil solve, 1e-6 A/m) does with the input is the prediction
+    # what the simulator (Newton coil solve, 1e-6 A/m) does with the input is the
+    # prediction: one set of equations (measured 2.2e-12 of the loop)
     sim = act.simulate(r.u, s0=problem.prepared.state)
-    assert np.max(np.abs(sim["y"] - problem.prepared.y_remnant - r.y)) < 1e-4 * np.ptp(r.y)
+    assert np.max(np.abs(sim["y"] - problem.prepared.y_remnant - r.y)) < 1e-8 * np.ptp(r.y)
 
 
 def test_tracking_the_measurement_follows_the_sensor_chain():
