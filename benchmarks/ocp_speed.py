@@ -3,6 +3,11 @@ the paper's frequencies, growth with the horizon, warm starts through a sweep, a
 whole `hocp solve --freq 1000 --periods 10` from process start to files written.
 
 Run:  python benchmarks/ocp_speed.py [--config oty77.yaml] [--parts paper,horizon,warm,cli]
+          [--freqs 1000,300] [--set ocp.output=measurement --set ocp.ipopt.mu_strategy=monotone]
+
+``--set KEY=VALUE`` (repeatable; the value is read as YAML) changes the config of the
+paper, horizon and warm parts, so the comparisons in docs/ocp.md are one command each;
+``--freqs`` picks paper frequencies.
 
 Targets (issue 3): the 1 kHz, 10-period case under 2 s from process start; solve time
 at most linear in the horizon; warm starts cutting iterations. The script prints what it
@@ -16,7 +21,10 @@ import sys
 import tempfile
 import time
 
-from hysteresis_ocp.config import load_config
+import yaml
+
+from hysteresis_ocp.config import load_config, validate_config
+from hysteresis_ocp.config.loader import deep_merge
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 
 PAPER = [(100, 4.25), (200, 4.25), (300, 4.25), (500, 4.25), (700, 4.25), (1000, 10)]
@@ -33,14 +41,25 @@ def main():
     a.add_argument("--config", default="oty77.yaml")
     a.add_argument("--parts", default="paper,horizon,warm,cli",
                    help="comma-separated subset of paper,horizon,warm,cli")
+    a.add_argument("--freqs", help="comma-separated paper frequencies (Hz) for --parts paper")
+    a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override, e.g. ocp.ipopt.mu_strategy=monotone (repeatable)")
     args = a.parse_args()
     parts = set(args.parts.split(","))
     cfg = load_config(args.config)
+    for item in args.set:
+        key, _, value = item.partition("=")
+        override = yaml.safe_load(value)
+        for part in reversed(key.split(".")):
+            override = {part: override}
+        cfg = validate_config(deep_merge(cfg.model_dump(), override), f"--set {item}")
+    cases = PAPER if args.freqs is None else [
+        c for c in PAPER if c[0] in {float(f) for f in args.freqs.split(",")}]
     head = (f"{'case':>22s} {'N':>6s} {'vars':>7s} {'build s':>7s} {'solve s':>8s} {'iter':>5s} "
             f"{'ms/iter':>8s} {'error %':>9s}  status")
     print(f"config {cfg.name}, {cfg.numerics.substeps} substeps")
     if "paper" in parts:
-        paper(cfg, head)
+        paper(cfg, head, cases)
     if "horizon" in parts:
         horizon(cfg, head)
     if "warm" in parts:
@@ -49,10 +68,10 @@ def main():
         cli(args.config)
 
 
-def paper(cfg, head):
+def paper(cfg, head, cases):
     print("\nPaper frequencies (30 um):")
     print(head)
-    for f, per in PAPER:
+    for f, per in cases:
         ms = MultipleShooting(tracking_problem(cfg, f, periods=per))
         row(f"{f} Hz, {per:g} periods", ms, ms.solve())
 

@@ -150,15 +150,20 @@ class Actuator:
             s, r = self._substep(s, u_held)
             residual = ca.fmax(residual, ca.fabs(r))
         L = self.layout
-        i, M, z = s[L.i], s[L.M], s[L.z]
-        v_y = ca.mtimes(ca.DM(self.C_v), z) + noise[0]
-        v_i = chain.adc_from_current(i, rig) + noise[1]
+        i, M = s[L.i], s[L.M]
+        out = ca.vertcat(u_held, s[L.v_amp], i, self.coil.field(i), M, self.displacement(s),
+                         *self._measured(s, noise), residual)
+        return s, out
+
+    def _measured(self, s, noise):
+        """(y_meas, i_meas): what the rig reports of state s, with noise (V) at the two
+        ADC inputs: sensor chain, ADC quantization, back to metres and amperes."""
+        rig, L = self.cfg.rig, self.layout
+        v_y = ca.mtimes(ca.DM(self.C_v), s[L.z]) + noise[0]
+        v_i = chain.adc_from_current(s[L.i], rig) + noise[1]
         if self.quantize:
             v_y, v_i = chain.quantize(v_y, rig.adc), chain.quantize(v_i, rig.adc)
-        out = ca.vertcat(u_held, s[L.v_amp], i, self.coil.field(i), M, self.displacement(s),
-                         chain.displacement_from_adc(v_y, rig),
-                         chain.current_from_adc(v_i, rig), residual)
-        return s, out
+        return chain.displacement_from_adc(v_y, rig), chain.current_from_adc(v_i, rig)
 
     def _substep(self, s, u_held):
         """One integration step of length h with the DAC output u_held (simulator: the
@@ -262,16 +267,12 @@ class Actuator:
     def outputs_at(self, s: np.ndarray) -> dict:
         """Noise-free outputs of a state (the sample-0 row of a run); the measurements
         through the sensor chain and, like every later row, the ADCs' quantization."""
-        L, rig = self.layout, self.cfg.rig
+        L = self.layout
         y = float((self.C_y @ s[L.z]).item())
-        v_y = float((self.C_v @ s[L.z]).item())
-        v_i = float(chain.adc_from_current(s[L.i], rig))
-        if self.quantize:
-            v_y, v_i = float(chain.quantize(v_y, rig.adc)), float(chain.quantize(v_i, rig.adc))
+        y_meas, i_meas = self._measured(ca.DM(s), [0.0, 0.0])
         return {"V_dac": 0.0, "V_amp": float(s[L.v_amp]), "i": float(s[L.i]),
                 "H": float(self.coil.field(s[L.i])), "M": float(s[L.M]), "y": y,
-                "y_meas": float(chain.displacement_from_adc(v_y, rig)),
-                "i_meas": float(chain.current_from_adc(v_i, rig)), "coil_residual": 0.0}
+                "y_meas": float(y_meas), "i_meas": float(i_meas), "coil_residual": 0.0}
 
     def simulate(self, u_dac, s0=None, noise=None, chunk: int = 20000,
                  keep_states: bool = False) -> SimulationResult:
