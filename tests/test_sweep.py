@@ -76,6 +76,38 @@ def test_a_failing_case_is_recorded_and_the_others_finish(tmp_path):
     assert summary["finished"] == 1 and summary["failed"][0]["reason"]
 
 
+def test_runs_differing_only_in_gains_or_plant_keys_share_one_solve(tmp_path):
+    sweep = ("sweep:\n  design.control.pi.K_P_V_per_ppm: [0.005, 0.02]\n"
+             "  plant.rig.noise.seed: [1, 2]\n")
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 1000}]", extra=sweep)
+    out = tmp_path / "res"
+    assert hocp("run", str(exp), "--out", str(out), "--quiet", "--jobs", "2").returncode == 0
+    ids = [f"1000Hz_K_P_V_per_ppm={k}_seed={s}" for k in (0.005, 0.02) for s in (1, 2)]
+    units = [json.loads((out / "runs" / i / "unit.json").read_text()) for i in ids]
+    assert {u["ocp"]["solved_in"] for u in units} == {ids[0]}
+    assert len({(out / "runs" / i / "ocp.csv").read_bytes() for i in ids}) == 1
+    assert (out / "tiny.md").read_text().count("| Solve_Succeeded |") == 1
+    hybrid = [u["runs"]["hybrid"]["percent_rms_error"] for u in units]
+    assert len(set(hybrid)) == 4           # the gains and the noise seeds do take effect
+    # the shared solve is the one an unswept file computes for the same design
+    one = experiment(tmp_path, name="one", cases="[{frequency_Hz: 1000}]")
+    assert hocp("run", str(one), "--out", str(tmp_path / "one"), "--quiet").returncode == 0
+    assert ((tmp_path / "one/runs/1000Hz/ocp.csv").read_bytes()
+            == (out / "runs" / ids[3] / "ocp.csv").read_bytes())
+
+
+def test_a_failing_solve_fails_every_run_that_shares_it(tmp_path):
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 500, amplitude_m: 500.0e-6}]",
+                     extra="sweep: {design.control.pi.K_P_V_per_ppm: [0.005, 0.02]}\n")
+    out = tmp_path / "res"
+    proc = hocp("run", str(exp), "--out", str(out), "--quiet")
+    assert proc.returncode == 1 and "2 of 2 cases failed" in proc.stderr
+    units = [json.loads(f.read_text()) for f in sorted((out / "runs").glob("*/unit.json"))]
+    assert [u["status"] for u in units] == ["failed", "failed"]
+    assert len({u["ocp"]["solved_in"] for u in units}) == 1
+    assert all("above ocp.acceptable_error_percent" in u["ocp"]["reason"] for u in units)
+
+
 def test_a_folder_of_another_experiment_is_not_touched_without_force(tmp_path):
     out = tmp_path / "res"
     one = experiment(tmp_path, cases="[{frequency_Hz: 1000}]")

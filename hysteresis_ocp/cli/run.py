@@ -15,12 +15,13 @@ from tqdm import tqdm
 
 from ..errors import InputError
 from ..experiment import io, tables
-from ..experiment.sweep import Experiment, run_unit
+from ..experiment.sweep import Experiment, run_units
 
 HELP = """Run an experiment file: every case (frequency, periods, amplitude) and every
 combination of its swept config keys, with each listed controller (PI, open-loop optimal,
 hybrid) on the plant config, the optimal input solved on the design config. Runs in
-parallel over the machine's cores with a progress bar and writes results/<name>/: runs/
+parallel over the machine's cores (cases that differ only in PI gains or plant keys
+share one solve) with a progress bar and writes results/<name>/: runs/
 (one folder per case: a CSV per controller, ocp.csv, unit.json), <name>.csv and
 <name>.md (percent RMS error by eq. 35 with the square root, beside the paper's values)
 and the figures. Started again, it skips the cases already finished; a case that fails
@@ -64,22 +65,24 @@ def run(args) -> int:
     skipped = len(exp.units) - len(todo)
     if not args.quiet and skipped:
         print(f"{skipped} of {len(exp.units)} cases already finished in {folder}; running the rest")
-    # longest first (samples ~ periods / frequency), so that the pool ends together
-    todo.sort(key=lambda u: -u["periods"] / u["frequency_Hz"])
+    # one job per group of cases sharing a solve; longest first (samples ~ periods /
+    # frequency), so that the pool ends together
+    groups = exp.groups(todo)
+    groups.sort(key=lambda g: -g[0]["periods"] / g[0]["frequency_Hz"])
     spec_data = exp.spec.model_dump()
     interrupted = False
     if todo:
         ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx)
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(groups)), mp_context=ctx)
         bar = tqdm(total=len(todo), desc=exp.spec.name, unit="case", disable=args.quiet)
         try:
-            futures = [pool.submit(run_unit, spec_data, str(path), u, str(runs / u["id"]))
-                       for u in todo]
+            futures = [pool.submit(run_units, spec_data, str(path), g,
+                                   [str(runs / u["id"]) for u in g]) for g in groups]
             for f in as_completed(futures):
-                rec = f.result()
-                if rec["status"] != "done":
-                    bar.write(f"  {rec['id']}: FAILED ({rec['reason']})")
-                bar.update()
+                for rec in f.result():
+                    if rec["status"] != "done":
+                        bar.write(f"  {rec['id']}: FAILED ({rec['reason']})")
+                    bar.update()
         except (KeyboardInterrupt, BrokenProcessPool) as exc:
             # keep what finished (each case's unit.json); the next start resumes
             interrupted = "interrupted" if isinstance(exc, KeyboardInterrupt) else "a worker died"

@@ -5,11 +5,13 @@ optimizer and the PI design know) and a plant config (the rig the controllers ru
 the controllers, the cases (frequency, optionally periods and amplitude) and optionally
 a cartesian sweep over any config keys (``design.<key path>`` or ``plant.<key path>``).
 
-The unit of work is one case with one key combination: one optimal open-loop solve on
-the design model (if any controller needs it), then every controller on the plant, all
-with the same seeded noise. Units run in parallel processes; each writes its files and,
-last, ``unit.json``. A unit whose ``unit.json`` says done is skipped when the sweep is
-started again; a unit that fails records its reason there and is tried again.
+A unit is one case with one key combination: the optimal open-loop input on the design
+model (if any controller needs it), then every controller on the plant, all with the same
+seeded noise. Units whose solve would be the same (they differ only in the PI gains,
+``design.control``, or in plant keys) form a group that solves once, in one process;
+groups run in parallel processes. Each unit writes its files and, last, ``unit.json``. A
+unit whose ``unit.json`` says done is skipped when the sweep is started again; a unit that
+fails records its reason there and is tried again.
 """
 from __future__ import annotations
 
@@ -138,7 +140,15 @@ class Experiment:
                 stage_configs(design)        # a design kernel the optimizer can take
             dumps.append([design.model_dump(), plant.model_dump()])
         exp._dumps = dumps
+        exp._solve_keys = {u["id"]: _solve_key(d[0], u) for u, d in zip(exp.units, dumps)}
         return exp
+
+    def groups(self, units: list[dict]) -> list[list[dict]]:
+        """``units`` split into groups that share one optimal solve, in their order."""
+        out: dict[str, list[dict]] = {}
+        for u in units:
+            out.setdefault(self._solve_keys[u["id"]], []).append(u)
+        return list(out.values())
 
     @property
     def digest(self) -> str:
@@ -202,11 +212,43 @@ def _config_key(cfg: ActuatorConfig) -> str:
     return json.dumps(cfg.model_dump(), sort_keys=True, default=str)
 
 
-def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
+def _solve_key(design_dump: dict, unit: dict) -> str:
+    """What a unit's tracking problem and optimal solve depend on: the design config
+    except its feedback gains (``control``), and the case."""
+    design = {k: v for k, v in design_dump.items() if k != "control"}
+    return json.dumps([design, unit["frequency_Hz"], unit["periods"], unit["amplitude_m"]],
+                      sort_keys=True, default=str)
+
+
+def run_units(spec_data: dict, source: str, units: list[dict], folders: list[str]) -> list[dict]:
+    """Run a group of units that share one optimal solve (see ``Experiment.groups``): the
+    first unit that needs it solves, the others reuse its problem and result. Returns the
+    records in order; never raises."""
+    shared: dict = {}
+    return [run_unit(spec_data, source, u, f, shared) for u, f in zip(units, folders)]
+
+
+def _once(shared: dict, key: str, build):
+    """``build()`` the first time for this group, its value (or its error, raised again)
+    after that, so that a failing solve is not tried once per unit."""
+    if key not in shared:
+        try:
+            shared[key] = build()
+        except Exception as exc:     # noqa: BLE001 - re-raised for each unit
+            shared[key] = exc
+    if isinstance(shared[key], Exception):
+        raise shared[key]
+    return shared[key]
+
+
+def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
+             shared: Optional[dict] = None) -> dict:
     """Solve and run one unit; write its files into ``folder`` and return its record.
+    ``shared``: the group's problem and solve, filled by the first unit that needs them.
 
     Never raises: a failure is recorded (with its reason) in the returned record."""
     t0 = time.perf_counter()
+    shared = {} if shared is None else shared
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     record = {"id": unit["id"], "frequency_Hz": unit["frequency_Hz"], "periods": unit["periods"],
@@ -217,8 +259,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
         spec = exp.spec
         design_act = _cached("design" + _config_key(design), lambda: Actuator(design, quantize=False))
         loop = _cached("plant" + _config_key(plant), lambda: ClosedLoop(Actuator(plant)))
-        problem = tracking_problem(design, unit["frequency_Hz"], unit["amplitude_m"],
-                                   unit["periods"], actuator=design_act)
+        problem = _once(shared, "problem", lambda: tracking_problem(
+            design, unit["frequency_Hz"], unit["amplitude_m"], unit["periods"], actuator=design_act))
         lead, r = problem.lead_in, problem.reference
         n = problem.N
         seed = [plant.rig.noise.seed, spec.noise_seed,
@@ -228,15 +270,17 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
         needs_ocp = any(c != "pi" for c in spec.controllers)
         u_star = None
         if needs_ocp:
-            if len(stage_configs(design)) > 1:    # a continuation in the smoothing first
-                sol = solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
-                                              unit["periods"]).result
-            else:
-                sol = MultipleShooting(problem).solve()
+            def solve():
+                if len(stage_configs(design)) > 1:    # a continuation in the smoothing first
+                    return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
+                                                   unit["periods"]).result, unit["id"]
+                return MultipleShooting(problem).solve(), unit["id"]
+            sol, solved_in = _once(shared, "solution", solve)
             record["ocp"] = {"status": sol.status, "success": sol.success,
                              "reference_achieved": sol.reference_achieved,
                              "iterations": sol.iterations, "build_s": sol.build_s,
-                             "solve_s": sol.solve_s, "percent_rms_error_predicted": sol.percent_rms_error}
+                             "solve_s": sol.solve_s, "percent_rms_error_predicted": sol.percent_rms_error,
+                             "solved_in": solved_in}
             io.write_csv(out / "ocp.csv", {"t_s": sol.t, "V_dac_V": np.append(sol.u, np.nan),
                                            "i_A": sol.i, "y_pred_m": sol.y, "r_m": sol.reference})
             if sol.usable:
@@ -283,4 +327,4 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str) -> dict:
     return record
 
 
-__all__ = ["CONTROLLERS", "Experiment", "ExperimentSpec", "run_unit"]
+__all__ = ["CONTROLLERS", "Experiment", "ExperimentSpec", "run_unit", "run_units"]

@@ -53,9 +53,14 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
                 p = row["paper_percent"]
                 cells.append("" if np.isnan(p) else f"{p:g}")
         lines.append(f"| {rec['id']} | " + " | ".join(cells) + " |")
-    ocp = [(r["id"], r["ocp"]) for r in records if "ocp" in r]
+    # a solve shared by a group of runs is listed once, under the run that solved it
+    ocp = [(r["id"], r["ocp"]) for r in records
+           if "ocp" in r and r["ocp"].get("solved_in", r["id"]) == r["id"]]
     if ocp:
-        lines += ["", "Optimal open-loop solves on the design model:", "",
+        shared = sum("ocp" in r for r in records) > len(ocp)
+        lines += ["", "Optimal open-loop solves on the design model"
+                  + (" (runs that differ only in PI gains or plant keys share one):" if shared
+                     else ":"), "",
                   "| run | status | iterations | build s | solve s | predicted error % |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {i} | {o['status']} | {o['iterations']} | {o['build_s']:.1f} | "
