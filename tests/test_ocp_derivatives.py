@@ -23,9 +23,19 @@ def test_assembled_derivatives_match_automatic_ones():
     J_ours = np.array(ca.densify(ms.jac_g(x, np.zeros(0))[1]))
     J_auto = np.array(ca.densify(auto_jac(x)))
     assert np.allclose(J_ours, J_auto, rtol=1e-9, atol=1e-12 * np.abs(J_auto).max())
-    H_ours = np.array(ca.densify(ms.hess_lag(x, np.zeros(0), 0.7, lg)))
+    H_ours = np.array(ca.densify(ms.hessian_function(exact=True)(x, np.zeros(0), 0.7, lg)))
     H_auto = np.triu(np.array(ca.densify(auto_hess(x, 0.7, lg))))
     assert np.allclose(H_ours, H_auto, rtol=1e-8, atol=1e-10 * np.abs(H_auto).max())
+    # Gauss-Newton: the same without the dynamics' curvature, i.e. with the stage
+    # multipliers zero (only the rms-current bound's, the last constraint, is kept)
+    only_rms = np.where(np.arange(g.numel()) == g.numel() - 1, lg, 0.0)
+    H_gn = np.array(ca.densify(ms.hessian_function(exact=False)(x, np.zeros(0), 0.7, lg)))
+    H_gn_auto = np.triu(np.array(ca.densify(auto_hess(x, 0.7, only_rms))))
+    assert np.allclose(H_gn, H_gn_auto, rtol=1e-8, atol=1e-10 * np.abs(H_gn_auto).max())
+    assert np.abs(H_gn - H_ours).max() > 1e-3 * np.abs(H_ours).max()   # they do differ
+    # positive semidefinite for a nonnegative cost factor and bound multiplier
+    H_pos = np.array(ca.densify(ms.hessian_function(exact=False)(x, np.zeros(0), 0.7, np.abs(lg))))
+    assert np.linalg.eigvalsh(H_pos + np.triu(H_pos, 1).T).min() > -1e-12 * np.abs(H_pos).max()
 
 
 def test_warm_start_reproduces_the_solution_in_few_iterations():

@@ -137,3 +137,23 @@ def test_field_route_keeps_the_dac_range_when_the_reference_needs_more():
                                           route="field")).solve()
     assert r.success
     assert np.max(np.abs(r.u)) <= 10.0 * (1 + 1e-8) and np.max(np.abs(r.u)) > 9.9   # active
+
+
+def test_a_large_residual_gauss_newton_solve_goes_on_with_the_exact_hessian():
+    """A reference the field route cannot follow within the DAC range (7 % error): the
+    Gauss-Newton Hessian crawls there, so after ocp.gauss_newton_max_iter the solve goes
+    on with the exact Hessian from where it stopped, and ends where an exact solve does."""
+    results = {}
+    for hessian in ("gauss-newton", "exact"):
+        cfg = variant(**SMALL, ocp={"hessian": hessian, "gauss_newton_max_iter": 40})
+        act = Actuator(cfg, quantize=False)
+        results[hessian] = MultipleShooting(tracking_problem(
+            cfg, 1000, amplitude=60e-6, periods=1, actuator=act, route="field")).solve()
+    gn, exact = results["gauss-newton"], results["exact"]
+    assert gn.success and exact.success
+    assert [(ph["hessian"], ph["status"]) for ph in gn.stats["hessian_phases"]] == [
+        ("gauss-newton", "Maximum_Iterations_Exceeded"), ("exact", "Solve_Succeeded")]
+    assert gn.iterations == sum(ph["iterations"] for ph in gn.stats["hessian_phases"])
+    assert "gauss-newton then exact Hessian" in gn.method
+    assert [ph["hessian"] for ph in exact.stats["hessian_phases"]] == ["exact"]
+    assert gn.cost == pytest.approx(exact.cost, rel=1e-5)

@@ -251,7 +251,27 @@ class OCP(Section):
         1.0, description="a converged solve whose predicted percent RMS error (35) is above "
         "this did not achieve the reference (beyond the actuator's stroke or bandwidth "
         "within the bounds): reported as failed")
+    hessian: Literal["gauss-newton", "exact"] = Field(
+        "gauss-newton", description="Hessian of the Lagrangian given to IPOPT: the cost's "
+        "and the rms bound's only (Gauss-Newton, default: positive semidefinite, 2-3x fewer "
+        "iterations on the paper's cases, docs/ocp.md), or with the dynamics' curvature")
+    gauss_newton_max_iter: int = Field(
+        60, ge=1, description="a Gauss-Newton solve not converged after this many "
+        "iterations goes on from there with the exact Hessian (up to ocp.ipopt.max_iter "
+        "more): Gauss-Newton crawls when the residual is large, as for a reference beyond "
+        "the actuator's reach")
+    window_samples: Optional[int] = Field(
+        None, ge=10, description="solve a horizon longer than window_samples + "
+        "window_overlap_samples in overlapping windows that keep this many samples each "
+        "(time linear in the horizon, close to but not the full-horizon optimum; "
+        "docs/ocp.md, 'Long horizons'; e.g. 100); voltage input without continuation only, "
+        "the others solve one NLP; null (default): one NLP over the whole horizon")
+    window_overlap_samples: int = Field(50, ge=0, description="samples each window "
+                                        "optimizes beyond the ones it keeps (50 = 5 ms: "
+                                        "cost within 0.4 % of the full solve at 1 kHz, "
+                                        "docs/ocp.md)")
     ipopt: Ipopt = Ipopt()
+
 
 
 class PI(Section):

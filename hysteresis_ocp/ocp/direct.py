@@ -16,6 +16,13 @@ couples only to itself and the fields), mapped over the horizon, and assembled i
 NLP's Jacobian and Hessian of the Lagrangian, which IPOPT receives directly. Letting
 CasADi differentiate the mapped step instead costs a dense block per stage (95x more),
 and expanding the whole horizon to SX makes building grow with its length.
+
+The Hessian is by default the Gauss-Newton one (``ocp.hessian``): the cost's and the
+rms bound's, without the dynamics' curvature. It is positive semidefinite, so IPOPT
+needs no inertia correction; the exact Hessian's regularization (delta_w about 1e-3)
+swamps the small curvature of the input directions and makes the exact-Hessian solves
+crawl (docs/ocp.md, "Hessian"). Both converge to points satisfying the same first-order
+conditions, to IPOPT's tolerance.
 """
 from __future__ import annotations
 
@@ -92,7 +99,7 @@ class MultipleShooting:
         amp = np.max(np.abs(r))
         # within the current bound, so that the guess stays where the model is valid
         u_amp = min(amp / abs(gain), 0.9 * p.current_peak * 0.5 / np.max(np.abs(probe["i"])))
-        phase = w * act.dt * (k - p.lead_in) - np.angle(gain)
+        phase = w * (act.dt * (k - p.lead_in) + p.t0_s) - np.angle(gain)
         u = np.clip(u_amp * np.sin(phase), -p.u_max, p.u_max)
         sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
         S = sim.states
@@ -105,20 +112,20 @@ class MultipleShooting:
         return {"u": u, "S": S[:, 1:], "H": substeps(Hk), "M": substeps(Mk)}
 
     # --- NLP -------------------------------------------------------------------------
-    def _stage_functions(self):
-        """c(sp, v): the stage constraints in scaled variables; its Jacobian in z = (sp, v)
-        and the Hessian of lam' c in z, all SX."""
+    def _stage_expression(self):
+        """(sp, v, c): the stage constraints c(sp, v) in scaled variables, SX."""
         ns, m, sc = self.ns, self.m, ca.DM(self.s_scale)
         sp, v = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv)
         Ms = self.s_scale[self.act.layout.M]
         s_next, res = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE, v[1 + m:1 + 2 * m] * Ms)
         res_scale = ca.DM([{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds])
-        c = ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
-        z, lam = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
-        stage = ca.Function("stage", [sp, v], [c])
-        jac = ca.Function("stage_jac", [sp, v], [ca.jacobian(c, z)])
-        hess = ca.Function("stage_hess", [sp, v, lam], [ca.hessian(ca.dot(lam, c), z)[0]])
-        return stage, jac, hess
+        return sp, v, ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
+
+    def _stage_functions(self):
+        """The stage constraints and their Jacobian in z = (sp, v), SX Functions."""
+        sp, v, c = self._stage_expression()
+        return (ca.Function("stage", [sp, v], [c]),
+                ca.Function("stage_jac", [sp, v], [ca.jacobian(c, ca.vertcat(sp, v))]))
 
     def _build(self):
         p, act, N, ns, m = self.problem, self.act, self.problem.N, self.ns, self.m
@@ -134,7 +141,8 @@ class MultipleShooting:
         head = self.head = 1 + 2 * m           # u, H[m], M[m] before s_next in v
         nv = self.nv = head + ns
         nc, nz = ns + len(self.res_kinds), ns + nv
-        stage, jac, hess = self._stage_functions()
+        self._nc = nc
+        stage, jac = self._stage_functions()
 
         w = ca.MX.sym("w", nv * N)
         V = ca.reshape(w, nv, N)
@@ -148,9 +156,7 @@ class MultipleShooting:
         r_full = np.nan_to_num(p.reference_full[1:]) + p.y_offset
         mask = ca.DM(p.tracked[1:].astype(float)).T       # no tracking over the lead-in
         e = (ca.mtimes(C_full, S) - ca.DM(r_full).T) * mask
-        dU = U[1:] - U[:-1]
-        J = (0.5 * p.dt * (p.Q * ca.sumsqr(e) + p.R * ca.sumsqr(U) + p.Rd * ca.sumsqr(dU))
-             + 0.5 * p.P * e[-1] ** 2)
+        J = p.cost(e, U)
         self.J_scale = 0.5 * p.Q * p.dt * N * max(np.max(np.abs(p.reference)), 1e-9) ** 2 or 1.0
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
@@ -170,26 +176,12 @@ class MultipleShooting:
         self.jac_g = ca.Function("nlp_jac_g", [w, ca.MX.sym("p", 0)], [g_all, jac_g],
                                  ["x", "p"], ["g", "jac_g_x"])
 
-        # Hessian of the Lagrangian: stage blocks overlap only with their neighbours, so
-        # even and odd stages each form one block-diagonal matrix
+        # Hessian of the Lagrangian: the cost's and the rms-current bound's (convex),
+        # differentiated by CasADi; the exact Hessian adds the dynamics' curvature
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_all.numel())
-        LAM = ca.reshape(lam_g[:nc * N], nc, N)
-        hb = ca.horzsplit(hess.map(N)(SP, V, LAM), nz)
-        parity = []
-        for first in (0, 1):
-            parts, size = [], 0
-            for k in range(first, N, 2):
-                start = 0 if k == 0 else (k - 1) * nv + head
-                block = hb[0][ns:, ns:] if k == 0 else hb[k]
-                parts += [ca.MX(start - size, start - size), block]
-                size = start + block.size1()
-            parts.append(ca.MX(N * nv - size, N * nv - size))
-            parity.append(ca.diagcat(*parts))
         lagrangian_cheap = lam_f * f + ca.dot(lam_g[nc * N:], g_extra)
-        H = parity[0] + parity[1] + ca.hessian(lagrangian_cheap, w)[0]
-        self.hess_lag = ca.Function("nlp_hess_l", [w, ca.MX.sym("p", 0), lam_f, lam_g],
-                                    [ca.triu(H)], ["x", "p", "lam_f", "lam_g"],
-                                    ["triu_hess_gamma_x_x"])
+        self._hessian_parts = (w, SP, V, lam_f, lam_g, ca.hessian(lagrangian_cheap, w)[0])
+        self.hessian = act.cfg.ocp.hessian
 
         self.nlp = {"x": w, "f": f, "g": g_all}
         self.lbg = np.concatenate([np.zeros(nc * N), -np.inf * np.ones(len(extra))])
@@ -211,13 +203,15 @@ class MultipleShooting:
         opts = {"ipopt.max_iter": ip.max_iter, "ipopt.tol": ip.tol,
                 "ipopt.mu_strategy": ip.mu_strategy, "ipopt.print_level": ip.print_level,
                 "print_time": False, "ipopt.sb": "yes",
-                "jac_g": self.jac_g, "hess_lag": self.hess_lag,
+                "jac_g": self.jac_g, "hess_lag": self.hessian_function(self.hessian == "exact"),
                 # MUMPS ordering: AMD on short horizons (5x faster than MUMPS's automatic
                 # choice), METIS on long ones, where AMD's fill grows faster than N (per
                 # iteration's linear solves at 435 samples: AMD 5.7 s, METIS 1.9 s; at 105:
                 # 0.5 s, 0.6 s)
                 "ipopt.mumps_pivot_order": 0 if N <= 200 else 5,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
+        if self.hessian == "gauss-newton":
+            opts["ipopt.max_iter"] = min(ip.max_iter, act.cfg.ocp.gauss_newton_max_iter)
         self._opts = opts
         try:
             self.solver = ca.nlpsol("tracking", "ipopt", self.nlp, opts)
@@ -227,15 +221,60 @@ class MultipleShooting:
         Y = ca.mtimes(C_full, S)
         self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y])
 
+    def hessian_function(self, exact: bool) -> ca.Function:
+        """IPOPT's Hessian of the Lagrangian: Gauss-Newton, or ``exact``."""
+        w, SP, V, lam_f, lam_g, H = self._hessian_parts
+        if exact:
+            N = self.problem.N
+            H = H + self._stage_hessian(SP, V, lam_g[:self._nc * N], N)
+        return ca.Function("nlp_hess_l", [w, ca.MX.sym("p", 0), lam_f, lam_g], [ca.triu(H)],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+    def _stage_hessian(self, SP, V, lam, N):
+        """Sum over stages of the Hessian of lam_k' c_k (built symbolically per stage:
+        sparse, each moment fraction couples only to itself and the fields), placed in
+        the NLP's variables. Stage blocks overlap only with their neighbours, so even and
+        odd stages each form one block-diagonal matrix."""
+        sp, v, c = self._stage_expression()
+        z, mult = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
+        hess = ca.Function("stage_hess", [sp, v, mult], [ca.hessian(ca.dot(mult, c), z)[0]])
+        nv, ns, head = self.nv, self.ns, self.head
+        nz = ns + nv
+        hb = ca.horzsplit(hess.map(N)(SP, V, ca.reshape(lam, c.numel(), N)), nz)
+        parity = []
+        for first in (0, 1):
+            parts, size = [], 0
+            for k in range(first, N, 2):
+                start = 0 if k == 0 else (k - 1) * nv + head
+                block = hb[0][ns:, ns:] if k == 0 else hb[k]
+                parts += [ca.MX(start - size, start - size), block]
+                size = start + block.size1()
+            parts.append(ca.MX(N * nv - size, N * nv - size))
+            parity.append(ca.diagcat(*parts))
+        return parity[0] + parity[1]
+
     def _warm_solver(self):
         if not hasattr(self, "_warm"):
             self._warm = ca.nlpsol("tracking_warm", "ipopt", self.nlp, {**self._opts, **WARM_OPTIONS})
         return self._warm
 
+    def _exact_solver(self):
+        """Warm-started IPOPT with the exact Hessian and the config's iteration limit."""
+        if not hasattr(self, "_exact"):
+            opts = {**self._opts, **WARM_OPTIONS, "hess_lag": self.hessian_function(True),
+                    "ipopt.max_iter": self.act.cfg.ocp.ipopt.max_iter}
+            self._exact = ca.nlpsol("tracking_exact", "ipopt", self.nlp, opts)
+        return self._exact
+
     def solve(self, warm: OCPResult | None = None) -> OCPResult:
         """Solve from the simulated initial guess, or warm from a previous result of a
         transcription with the same shape and scaling (see ``scale_like``): primal and
-        dual values, with IPOPT's warm-start options."""
+        dual values, with IPOPT's warm-start options.
+
+        With the Gauss-Newton Hessian, a solve that has not converged after
+        ``ocp.gauss_newton_max_iter`` iterations goes on from its last iterate with the
+        exact Hessian: Gauss-Newton converges slowly when the residual is large (a
+        reference the actuator cannot follow), the exact Hessian does not."""
         p, act = self.problem, self.act
         args = dict(x0=self.w0, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
         solver = self.solver
@@ -246,8 +285,18 @@ class MultipleShooting:
             solver = self._warm_solver()
         t0 = time.perf_counter()
         sol = solver(**args)
-        solve_s = time.perf_counter() - t0
         stats = solver.stats()
+        phases = [{"hessian": self.hessian, "status": stats["return_status"],
+                   "iterations": int(stats["iter_count"])}]
+        if self.hessian == "gauss-newton" and not stats["success"]:
+            args.update(x0=sol["x"], lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
+            exact = self._exact_solver()
+            sol = exact(**args)
+            stats = exact.stats()
+            phases.append({"hessian": "exact", "status": stats["return_status"],
+                           "iterations": int(stats["iter_count"])})
+        solve_s = time.perf_counter() - t0
+        stats = {**stats, "hessian_phases": phases}
         U, S, H, Y = (np.array(v) for v in self._unpack(sol["x"]))
         s0 = p.prepared.state
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
@@ -257,14 +306,16 @@ class MultipleShooting:
         u = U.ravel()
         replay = self._replay(u) if self.field_route else {}
         judged = replay.get("replay_percent_rms_error", error)
+        hessian = " then ".join(dict.fromkeys(ph["hessian"] for ph in phases))
         return OCPResult(
             t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
+            states=np.hstack([s0[:, None], S]),
             status=stats["return_status"], success=bool(stats["success"]),
-            iterations=int(stats["iter_count"]), cost=float(sol["f"]) * self.J_scale,
-            build_s=self.build_s, solve_s=solve_s,
+            iterations=sum(ph["iterations"] for ph in phases),
+            cost=float(sol["f"]) * self.J_scale, build_s=self.build_s, solve_s=solve_s,
             percent_rms_error=error,
             reference_achieved=judged <= act.cfg.ocp.acceptable_error_percent, stats=stats,
-            method="direct multiple shooting (IPOPT), " + (
+            method="direct multiple shooting (IPOPT, " + hessian + " Hessian), " + (
                 "field input, voltage by (32)" if self.field_route else "voltage input"),
             **replay,
             warm={"x": np.array(sol["x"]).ravel(), "lam_x": np.array(sol["lam_x"]).ravel(),

@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import casadi as ca
 import numpy as np
 
 from ..config.schema import ActuatorConfig
@@ -44,6 +45,8 @@ class TrackingProblem:
     lead_in: int = 0
     output: str = "displacement"
     input: str = "voltage"
+    t0_s: float = 0.0
+    offset: float | None = None
 
     @property
     def C_out(self) -> np.ndarray:
@@ -55,6 +58,8 @@ class TrackingProblem:
     @property
     def y_offset(self) -> float:
         """The tracked output at the start of the drive, subtracted (Section 5)."""
+        if self.offset is not None:
+            return self.offset
         if not self.actuator.cfg.protocol.subtract_remnant:
             return 0.0
         return float((self.C_out @ self.prepared.state[self.actuator.layout.z]).item())
@@ -80,6 +85,25 @@ class TrackingProblem:
     def tracked(self) -> np.ndarray:
         """Mask of the drive's samples where the reference is tracked (t >= 0)."""
         return np.arange(self.N + 1) >= self.lead_in
+
+    def cost(self, e, u):
+        """J (27)-(28) discretized, for CasADi or numpy rows: e the tracking errors at
+        samples 1..N (zero over the lead-in), u the N inputs."""
+        du = u[1:] - u[:-1]
+        return (0.5 * self.dt * (self.Q * ca.sumsqr(e) + self.R * ca.sumsqr(u)
+                                 + self.Rd * ca.sumsqr(du)) + 0.5 * self.P * e[-1] ** 2)
+
+    def window(self, start: int, end: int, state: np.ndarray) -> "TrackingProblem":
+        """The part of this problem over drive samples start..end (inputs start..end-1),
+        from ``state`` at sample ``start``: its share of the lead-in and the reference,
+        the same output offset, and the terminal weight only if it ends the horizon."""
+        if not 0 <= start < end <= self.N:
+            raise ValueError(f"window {start}..{end} outside the drive 0..{self.N}")
+        first = max(start - self.lead_in, 0)         # first reference sample in the window
+        return replace(self, prepared=replace(self.prepared, state=np.asarray(state, float)),
+                       reference=self.reference[first:end - self.lead_in + 1],
+                       lead_in=max(self.lead_in - start, 0), P=self.P if end == self.N else 0.0,
+                       t0_s=self.t0_s + first * self.dt, offset=self.y_offset)
 
 
 def sine_reference(freq: float, amplitude: float, periods: float, dt: float) -> np.ndarray:

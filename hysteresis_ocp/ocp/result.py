@@ -34,6 +34,7 @@ class OCPResult:
     # the field route: its voltage (32) replayed on the design model, and that error
     y_replay: np.ndarray | None = field(default=None, repr=False)
     replay_percent_rms_error: float | None = None
+    states: np.ndarray | None = field(default=None, repr=False)   # model state at t[k]
     stats: dict = field(default_factory=dict, repr=False)
     warm: dict = field(default_factory=dict, repr=False)   # primal/dual for warm starts
 
