@@ -2,7 +2,8 @@
 the paper's frequencies, growth with the horizon, warm starts through a sweep, and the
 whole `hocp solve --freq 1000 --periods 10` from process start to files written.
 
-Run:  python benchmarks/ocp_speed.py [--config oty77.yaml] [--parts paper,horizon,warm,cli]
+Run:  python benchmarks/ocp_speed.py [--config oty77.yaml]
+          [--parts paper,horizon,windows,warm,cli]
           [--freqs 1000,300] [--set ocp.output=measurement --set ocp.ipopt.mu_strategy=monotone]
 
 ``--set KEY=VALUE`` (repeatable; the value is read as YAML) changes the config of the
@@ -26,6 +27,7 @@ import yaml
 from hysteresis_ocp.config import load_config, validate_config
 from hysteresis_ocp.config.loader import deep_merge
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
+from hysteresis_ocp.ocp.windows import solve_in_windows
 
 PAPER = [(100, 4.25), (200, 4.25), (300, 4.25), (500, 4.25), (700, 4.25), (1000, 10)]
 
@@ -39,8 +41,8 @@ def row(label, ms, r):
 def main():
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--config", default="oty77.yaml")
-    a.add_argument("--parts", default="paper,horizon,warm,cli",
-                   help="comma-separated subset of paper,horizon,warm,cli")
+    a.add_argument("--parts", default="paper,horizon,windows,warm,cli",
+                   help="comma-separated subset of paper,horizon,windows,warm,cli")
     a.add_argument("--freqs", help="comma-separated paper frequencies (Hz) for --parts paper")
     a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, e.g. ocp.ipopt.mu_strategy=monotone (repeatable)")
@@ -62,6 +64,8 @@ def main():
         paper(cfg, head, cases)
     if "horizon" in parts:
         horizon(cfg, head)
+    if "windows" in parts:
+        windows(cfg)
     if "warm" in parts:
         warm(cfg, head)
     if "cli" in parts:
@@ -83,6 +87,31 @@ def horizon(cfg, head):
     for per in (2, 5, 10, 20):
         ms = MultipleShooting(tracking_problem(cfg, 1000, periods=per))
         row(f"1 kHz, {per} periods", ms, ms.solve())
+
+
+
+def windows(cfg):
+    """Long horizons in windows (ocp.window_samples, default 100 kept + 50 overlap): time
+    per sample against the horizon, and the cost against the full-horizon solve where
+    that is affordable (20 periods)."""
+    samples = cfg.ocp.window_samples or 100
+    overlap = cfg.ocp.window_overlap_samples
+    print(f"\nWindows of {samples} kept + {overlap} overlap samples at 1 kHz:")
+    print(f"{'case':>22s} {'N':>6s} {'windows':>7s} {'solve s':>8s} {'iter':>5s} "
+          f"{'ms/sample':>9s} {'cost/full':>9s} {'error %':>9s}  status")
+    def line(label, p, r, n_windows, ratio=""):
+        print(f"{label:>22s} {p.N:6d} {n_windows:>7} {r.solve_s:8.1f} {r.iterations:5d} "
+              f"{1e3 * r.solve_s / p.N:9.0f} {ratio:>9s} {r.percent_rms_error:9.2e}  {r.status}",
+              flush=True)
+
+    for per in (20, 40):
+        p = tracking_problem(cfg, 1000, periods=per)
+        r = solve_in_windows(p, samples, overlap)
+        full = MultipleShooting(p).solve() if per <= 20 else None
+        ratio = f"{r.cost / full.cost:.3f}" if full is not None and full.success else ""
+        line(f"1 kHz, {per} periods", p, r, len(r.stats["windows"]), ratio)
+        if full is not None:
+            line("  one NLP", p, full, "-")
 
 
 

@@ -8,7 +8,8 @@ import time
 import numpy as np
 import scipy.io
 
-from ..config import load_config
+from ..config import load_config, validate_config
+from ..config.loader import deep_merge
 from ..errors import InputError, check_frequency
 from ..experiment import io, plots
 from ..ocp.continuation import solve_with_continuation
@@ -48,6 +49,11 @@ def add_parser(sub) -> None:
                         "indirect method (adjoint sweeps, L-BFGS-B on the field; field input "
                         "only, the DAC range and rms current only checked on the result, no "
                         "continuation); summary.json then holds its iteration history")
+    p.add_argument("--window", type=int, default=None, metavar="SAMPLES",
+                   help="solve a long horizon in overlapping windows that keep SAMPLES "
+                        "samples each (ocp.window_samples, >= 10; overlap "
+                        "ocp.window_overlap_samples): time linear in the horizon, close to "
+                        "but not the full-horizon optimum (docs/ocp.md); voltage input only")
     add_output_options(p)
     p.set_defaults(run=run)
 
@@ -55,12 +61,18 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     t_start = time.perf_counter()
     cfg = load_config(args.config)
+    if args.window is not None:
+        cfg = validate_config(deep_merge(cfg.model_dump(), {"ocp": {"window_samples": args.window}}),
+                              f"--window {args.window}")
     check_frequency(args.freq, cfg.rig.sample_rate_Hz)
     indirect = args.method == "indirect"
     route = args.input or ("field" if indirect else cfg.ocp.input)
     if indirect and route != "field":
         raise InputError(f"--method indirect --input {route}: the indirect method optimizes "
                          "the field; use --input field")
+    if args.window is not None and (route == "field" or cfg.ocp.continuation_widths_A_per_m):
+        raise InputError(f"--window {args.window}: windows need the voltage input without "
+                         "continuation (ocp.continuation_widths_A_per_m empty)")
     if args.amplitude is not None and not args.amplitude > 0:
         raise InputError(f"--amplitude {args.amplitude:g}: must be > 0 (micrometres)")
     if args.periods is not None and not args.periods > 0:
@@ -73,14 +85,19 @@ def run(args) -> int:
             print(f"  width {width:7.0f} A/m: {r.status}, {r.iterations} iterations, "
                   f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.4f} %", flush=True)
 
+    def window_progress(j, n, r):
+        if not args.quiet:
+            print(f"  window {j + 1}/{n}: {r.status}, {r.iterations} iterations, "
+                  f"{r.solve_s:.1f} s", flush=True)
+
     if indirect:
         problem = tracking_problem(cfg, args.freq, amplitude, args.periods, route=route)
         r, stages, n_variables = Indirect(problem).solve(), [], problem.N
     else:
-        out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress, route)
-        r, stages = out.result, out.stages
-        problem = out.transcription.problem
-        n_variables = out.transcription.w0.size
+        out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress, route,
+                                      window_progress)
+        r, stages, problem = out.result, out.stages, out.problem
+        n_variables = out.transcription.w0.size if out.transcription else None
     solver = "L-BFGS-B" if indirect else "IPOPT"
     failed = "did not succeed" if indirect else "did not converge"   # indirect: or left a bound
     with folder as d:
@@ -99,7 +116,8 @@ def run(args) -> int:
             "input": route, "output": problem.output, "frequency_Hz": args.freq,
             "percent_rms_error_voltage_replayed": r.replay_percent_rms_error,
             "samples": int(r.u.size), "lead_in_samples": problem.lead_in,
-            "variables": int(n_variables),
+            "variables": None if n_variables is None else int(n_variables),
+            "windows": r.stats.get("windows"),
             "iterations": r.iterations, "cost": r.cost,
             "percent_rms_error_predicted": r.percent_rms_error,
             "build_s": r.build_s, "solve_s": r.solve_s,

@@ -33,8 +33,9 @@ from ..config.schema import ActuatorConfig
 from ..control.closed_loop import CONTROLLERS, ClosedLoop
 from ..control.pi import PIGains
 from ..errors import check_frequency
-from ..ocp import MultipleShooting, tracking_problem
+from ..ocp import tracking_problem
 from ..ocp.continuation import solve_with_continuation, stage_configs
+from ..ocp.windows import solve_tracking
 from ..plant import Actuator
 from ..plant.actuator import sensor_noise
 from . import io
@@ -274,7 +275,7 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 if len(stage_configs(design)) > 1:    # a continuation in the smoothing first
                     return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
                                                    unit["periods"]).result, unit["id"]
-                return MultipleShooting(problem).solve(), unit["id"]
+                return solve_tracking(problem)[0], unit["id"]
             sol, solved_in = _once(shared, "solution", solve)
             record["ocp"] = {"status": sol.status, "success": sol.success,
                              "reference_achieved": sol.reference_achieved,

@@ -14,8 +14,9 @@ from dataclasses import dataclass, field, replace
 from ..config.loader import ConfigError, validate_config
 from ..config.schema import ActuatorConfig
 from .direct import MultipleShooting
-from .problem import tracking_problem
+from .problem import TrackingProblem, tracking_problem
 from .result import OCPResult
+from .windows import solve_tracking
 
 
 @dataclass
@@ -24,7 +25,8 @@ class ContinuationResult:
 
     result: OCPResult
     stages: list = field(default_factory=list)
-    transcription: MultipleShooting | None = None
+    transcription: MultipleShooting | None = None   # None for a solve in windows
+    problem: TrackingProblem | None = None
 
     @property
     def usable(self) -> bool:
@@ -53,12 +55,21 @@ def stage_configs(cfg: ActuatorConfig) -> list[tuple[float, ActuatorConfig]]:
 
 def solve_with_continuation(cfg: ActuatorConfig, freq: float, amplitude: float | None = None,
                             periods: float | None = None, progress=None,
-                            route: str | None = None) -> ContinuationResult:
+                            route: str | None = None, window_progress=None) -> ContinuationResult:
     """Solve the config's tracking problem at ``freq`` (``route`` overrides
-    ``ocp.input``); ``progress(width, result)`` is called after each stage."""
+    ``ocp.input``); ``progress(width, result)`` is called after each stage, and for a
+    solve in windows (``ocp.window_samples``) ``window_progress(j, n, result)`` after
+    each window."""
+    configs = stage_configs(cfg)
+    if len(configs) == 1:                    # no continuation: windows if the config asks
+        problem = tracking_problem(configs[0][1], freq, amplitude, periods, route=route)
+        result, ms = solve_tracking(problem, window_progress)
+        if progress:
+            progress(configs[0][0], result)
+        return ContinuationResult(result, [(configs[0][0], result)], ms, problem)
     prev = result = None
     stages = []
-    for w, c in stage_configs(cfg):
+    for w, c in configs:
         ms = MultipleShooting(tracking_problem(c, freq, amplitude, periods, route=route),
                               scale_like=prev)
         result = ms.solve(warm=result)
@@ -69,4 +80,4 @@ def solve_with_continuation(cfg: ActuatorConfig, freq: float, amplitude: float |
     total = replace(result, build_s=sum(r.build_s for _, r in stages),
                     solve_s=sum(r.solve_s for _, r in stages),
                     iterations=int(sum(r.iterations for _, r in stages)))
-    return ContinuationResult(total, stages, prev)
+    return ContinuationResult(total, stages, prev, prev.problem)
