@@ -83,7 +83,7 @@ def run(args) -> int:
     def progress(width, r):
         if not args.quiet:
             print(f"  width {width:7.0f} A/m: {r.status}, {r.iterations} iterations, "
-                  f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.4f} %", flush=True)
+                  f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.3g} %", flush=True)
 
     def window_progress(j, n, r):
         if not args.quiet:
@@ -148,7 +148,7 @@ def run(args) -> int:
         return 1
     if not args.quiet:
         print(f"wrote {folder.path}/: control.csv, control.mat, summary.json, solve.png "
-              f"(predicted error {r.delivered_percent_rms_error:.4f} %, {r.iterations} iterations, "
+              f"(predicted error {r.delivered_percent_rms_error:.3g} %, {r.iterations} iterations, "
               f"{time.perf_counter() - t_start:.1f} s)")
     return 0
 
