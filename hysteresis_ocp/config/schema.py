@@ -253,7 +253,7 @@ class OCP(Section):
         "within the bounds): reported as failed")
     hessian: Literal["gauss-newton", "exact"] = Field(
         "gauss-newton", description="Hessian of the Lagrangian given to IPOPT: the cost's "
-        "and the rms bound's only (Gauss-Newton, default: positive semidefinite, 2-3x fewer "
+        "and the rms bound's only (Gauss-Newton, default: positive semidefinite, 1.4-4x fewer "
         "iterations on the paper's cases, docs/ocp.md), or with the dynamics' curvature")
     gauss_newton_max_iter: int = Field(
         60, ge=1, description="a Gauss-Newton solve not converged after this many "
@@ -271,7 +271,6 @@ class OCP(Section):
                                         "cost within 0.4 % of the full solve at 1 kHz, "
                                         "docs/ocp.md)")
     ipopt: Ipopt = Ipopt()
-
 
 
 class PI(Section):

@@ -11,9 +11,10 @@ per substep instead of every moment fraction, which keeps the KKT factorization 
 (17x less factorization time per IPOPT iteration on the rod model at 1 kHz).
 
 Derivatives exploit the stage structure. One SX stage function c(s[k], v[k]) has its
-Jacobian and the Hessian of lam' c built symbolically (sparse: each moment fraction
-couples only to itself and the fields), mapped over the horizon, and assembled into the
-NLP's Jacobian and Hessian of the Lagrangian, which IPOPT receives directly. Letting
+Jacobian (and, for the exact Hessian, the Hessian of lam' c) built symbolically
+(sparse: each moment fraction couples only to itself and the fields), mapped over the
+horizon, and assembled into the NLP's Jacobian and Hessian of the Lagrangian, which
+IPOPT receives directly. Letting
 CasADi differentiate the mapped step instead costs a dense block per stage (95x more),
 and expanding the whole horizon to SX makes building grow with its length.
 
