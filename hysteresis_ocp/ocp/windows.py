@@ -51,7 +51,8 @@ def solve_in_windows(problem: TrackingProblem, samples: int, overlap: int,
     for j, (start, end, kept) in enumerate(bounds):
         r = MultipleShooting(p.window(start, end, state)).solve()
         windows.append({"start": start, "end": end, "kept": kept, "status": r.status,
-                        "iterations": r.iterations, "build_s": r.build_s, "solve_s": r.solve_s})
+                        "iterations": r.iterations, "build_s": r.build_s, "solve_s": r.solve_s,
+                        "hessian_phases": r.stats["hessian_phases"]})
         if progress:
             progress(j, len(bounds), r)
         if not r.success:
@@ -83,8 +84,9 @@ def solve_in_windows(problem: TrackingProblem, samples: int, overlap: int,
         cost=cost, build_s=sum(w["build_s"] for w in windows),
         solve_s=sum(w["solve_s"] for w in windows), percent_rms_error=error,
         reference_achieved=success and error <= act.cfg.ocp.acceptable_error_percent,
-        method=f"direct multiple shooting (IPOPT) in {len(bounds)} windows of {samples} "
-               f"kept + {overlap} overlap samples, voltage input",
+        method=f"direct multiple shooting (IPOPT, {act.cfg.ocp.hessian} Hessian) in "
+               f"{len(bounds)} windows of {samples} kept + {overlap} overlap samples, "
+               "voltage input",
         stats={"windows": windows})
 
 
