@@ -1,6 +1,7 @@
 """hocp run: experiment files, parallel sweeps that resume, failures recorded per case."""
 import csv
 import json
+import os
 
 import pytest
 
@@ -151,3 +152,13 @@ def test_bad_controller_and_missing_config(tmp_path):
                    .replace(str(CONFIGS / "oty77.yaml"), "missing.yaml", 1))
     assert_clean_error(hocp("run", str(exp)), "missing.yaml")
     assert_clean_error(hocp("run", str(tmp_path / "nope.yaml")), "nope.yaml", "no such")
+
+
+def test_workers_get_one_blas_thread_unless_the_user_chose(monkeypatch):
+    from hysteresis_ocp.cli.run import limit_blas_threads
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    limit_blas_threads()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
+    limit_blas_threads()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "4"

@@ -72,8 +72,10 @@ def run(args) -> int:
     spec_data = exp.spec.model_dump()
     interrupted = False
     if todo:
+        workers = min(jobs, len(groups))
+        limit_blas_threads()
         ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(groups)), mp_context=ctx)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
         bar = tqdm(total=len(todo), desc=exp.spec.name, unit="case", disable=args.quiet)
         try:
             futures = [pool.submit(run_units, spec_data, str(path), g,
@@ -114,6 +116,15 @@ def run(args) -> int:
               + "; ".join(f"{r['id']}: {r.get('reason', '')}" for r in failed), file=sys.stderr)
         return 1
     return 0
+
+
+def limit_blas_threads() -> None:
+    """One OpenBLAS thread per worker process (unless the user set OPENBLAS_NUM_THREADS):
+    the pool already fills the cores, and BLAS threads of parallel IPOPT solves spinning
+    against each other nearly doubled the wall time (Table 3: 359 s against 203 s,
+    docs/experiments.md). Also with one worker, so that --jobs does not change the
+    floating-point order and the numbers. Spawned workers inherit the environment."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _status(unit_folder: Path) -> str | None:
