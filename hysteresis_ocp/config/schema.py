@@ -268,7 +268,7 @@ class OCP(Section):
         "the others solve one NLP; null (default): one NLP over the whole horizon")
     window_overlap_samples: int = Field(50, ge=0, description="samples each window "
                                         "optimizes beyond the ones it keeps (50 = 5 ms: "
-                                        "cost within 0.4 % of the full solve at 1 kHz, "
+                                        "cost within 0.6 % of the full solve at 1 kHz, "
                                         "docs/ocp.md)")
     ipopt: Ipopt = Ipopt()
 

@@ -258,10 +258,11 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         exp = Experiment(ExperimentSpec.model_validate(spec_data), Path(source))
         design, plant = exp.configs(unit)
         spec = exp.spec
-        design_act = _cached("design" + _config_key(design), lambda: Actuator(design, quantize=False))
         loop = _cached("plant" + _config_key(plant), lambda: ClosedLoop(Actuator(plant)))
         problem = _once(shared, "problem", lambda: tracking_problem(
-            design, unit["frequency_Hz"], unit["amplitude_m"], unit["periods"], actuator=design_act))
+            design, unit["frequency_Hz"], unit["amplitude_m"], unit["periods"],
+            actuator=_cached("design" + _config_key(design),
+                             lambda: Actuator(design, quantize=False))))
         lead, r = problem.lead_in, problem.reference
         n = problem.N
         seed = [plant.rig.noise.seed, spec.noise_seed,

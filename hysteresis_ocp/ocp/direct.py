@@ -114,13 +114,17 @@ class MultipleShooting:
 
     # --- NLP -------------------------------------------------------------------------
     def _stage_expression(self):
-        """(sp, v, c): the stage constraints c(sp, v) in scaled variables, SX."""
+        """(sp, v, c): the stage constraints c(sp, v) in scaled variables, SX; built once
+        (the Jacobian and, for the exact Hessian, the stage Hessian differentiate it)."""
+        if hasattr(self, "_stage"):
+            return self._stage
         ns, m, sc = self.ns, self.m, ca.DM(self.s_scale)
         sp, v = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv)
         Ms = self.s_scale[self.act.layout.M]
         s_next, res = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE, v[1 + m:1 + 2 * m] * Ms)
         res_scale = ca.DM([{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds])
-        return sp, v, ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
+        self._stage = sp, v, ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
+        return self._stage
 
     def _stage_functions(self):
         """The stage constraints and their Jacobian in z = (sp, v), SX Functions."""
