@@ -256,7 +256,7 @@ class OCP(Section):
         "and the rms bound's only (Gauss-Newton, default: positive semidefinite, 1.4-4x fewer "
         "iterations on the paper's cases, docs/ocp.md), or with the dynamics' curvature")
     gauss_newton_max_iter: int = Field(
-        60, ge=1, description="a Gauss-Newton solve not converged after this many "
+        20, ge=1, description="a Gauss-Newton solve not converged after this many "
         "iterations goes on from there with the exact Hessian (up to ocp.ipopt.max_iter "
         "more): Gauss-Newton crawls when the residual is large, as for a reference beyond "
         "the actuator's reach")

@@ -214,6 +214,10 @@ class MultipleShooting:
                 # iteration's linear solves at 435 samples: AMD 5.7 s, METIS 1.9 s; at 105:
                 # 0.5 s, 0.6 s)
                 "ipopt.mumps_pivot_order": 0 if N <= 200 else 5,
+                # MUMPS's diagonal scaling (ICNTL(8) = 1), not its automatic choice (77):
+                # 2-3x less time per iteration and fewer iterations on the paper's cases
+                # (100 Hz: 15 iterations, 25 s against 76 and 216 s; docs/ocp.md, "Linear solver")
+                "ipopt.mumps_scaling": 1,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
         if self.hessian == "gauss-newton":
             opts["ipopt.max_iter"] = min(ip.max_iter, act.cfg.ocp.gauss_newton_max_iter)
