@@ -157,3 +157,15 @@ def test_a_large_residual_gauss_newton_solve_goes_on_with_the_exact_hessian():
     assert "gauss-newton then exact Hessian" in gn.method
     assert [ph["hessian"] for ph in exact.stats["hessian_phases"]] == ["exact"]
     assert gn.cost == pytest.approx(exact.cost, rel=1e-5)
+
+
+def test_ipopt_options_override_the_linear_solver_settings():
+    """The transcription's MUMPS settings (METIS ordering, diagonal scaling) are defaults:
+    ocp.ipopt.options reaches IPOPT after them, so a user's choice wins."""
+    def opts(**ocp):
+        cfg = variant(**SMALL, ocp={"ipopt": {"max_iter": 1}, **ocp})
+        return MultipleShooting(tracking_problem(cfg, 1000, periods=0.5))._opts
+    default = opts()
+    assert (default["ipopt.mumps_pivot_order"], default["ipopt.mumps_scaling"]) == (5, 1)
+    mine = opts(ipopt={"max_iter": 1, "options": {"mumps_scaling": 77, "mumps_pivot_order": 0}})
+    assert (mine["ipopt.mumps_pivot_order"], mine["ipopt.mumps_scaling"]) == (0, 77)

@@ -209,15 +209,13 @@ class MultipleShooting:
                 "ipopt.mu_strategy": ip.mu_strategy, "ipopt.print_level": ip.print_level,
                 "print_time": False, "ipopt.sb": "yes",
                 "jac_g": self.jac_g, "hess_lag": self.hessian_function(self.hessian == "exact"),
-                # MUMPS ordering: AMD on short horizons (5x faster than MUMPS's automatic
-                # choice), METIS on long ones, where AMD's fill grows faster than N (per
-                # iteration's linear solves at 435 samples: AMD 5.7 s, METIS 1.9 s; at 105:
-                # 0.5 s, 0.6 s)
-                "ipopt.mumps_pivot_order": 0 if N <= 200 else 5,
-                # MUMPS's diagonal scaling (ICNTL(8) = 1), not its automatic choice (77):
-                # 2-3x less time per iteration and fewer iterations on the paper's cases
-                # (100 Hz: 15 iterations, 25 s against 76 and 216 s; docs/ocp.md, "Linear solver")
-                "ipopt.mumps_scaling": 1,
+                # MUMPS: METIS ordering (ICNTL(7) = 5; time per iteration at 1 kHz, 25 /
+                # 105 / 205 samples: 47 / 247 / 711 ms, against AMD's 63 / 278 / 901 ms and
+                # 8.2 s against 3.2 s at 430 samples on the rod model) and diagonal
+                # scaling (ICNTL(8) = 1), not the automatic choice (77), which cost 2-3x
+                # per iteration and made iteration counts erratic (default config, 100 Hz:
+                # 15 iterations and 25 s against 76 and 216 s; docs/ocp.md, "Linear solver")
+                "ipopt.mumps_pivot_order": 5, "ipopt.mumps_scaling": 1,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
         if self.hessian == "gauss-newton":
             opts["ipopt.max_iter"] = min(ip.max_iter, act.cfg.ocp.gauss_newton_max_iter)
