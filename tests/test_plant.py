@@ -230,3 +230,27 @@ def test_first_row_is_measured_like_the_others():
     for name, step in steps.items():
         counts = res[name] / step
         assert np.allclose(counts, np.round(counts), rtol=0, atol=1e-6), (name, counts)
+
+
+def test_early_exit_of_the_coil_iteration_changes_nothing():
+    """The compiled step skips coil iterations once the residual is below tolerance or
+    as small as rounding allows (a sharp kernel: one ulp of H moves it by more than the
+    tolerance). The same step written in SX runs every iteration; both give the same run,
+    including where the residual stalls above the tolerance."""
+    import casadi as ca
+    from hysteresis_ocp.plant.coil import RESIDUAL_TOL
+
+    cfg = variant(material={"smoothing_width_A_per_m": None,
+                            "grid": {"n_coercive": 4, "n_interaction": 16}},
+                  protocol={"magnetization": None})
+    act = Actuator(cfg)
+    u = 1.5 * np.sin(2 * np.pi * 300 * act.dt * np.arange(120))
+    fast = act.simulate(u, noise=np.zeros((2, u.size)), keep_states=True)
+    s, v, nz = ca.SX.sym("s", act.layout.size), ca.SX.sym("u"), ca.SX.sym("n", 2)
+    every = ca.Function("every", [s, v, nz], list(act.step_expr(s, v, nz)))
+    S, Y = every.mapaccum(u.size)(act.initial_state(), u.reshape(1, -1), np.zeros((2, u.size)))
+    S, Y = np.array(S), np.array(Y)
+    residual = fast["coil_residual"][1:]
+    assert np.mean(residual > RESIDUAL_TOL) > 0.02          # stalled steps are exercised
+    assert np.allclose(Y[-1], residual, rtol=1e-6, atol=1e-9)
+    assert np.max(np.abs(S - fast.states[:, 1:]), axis=1).max() <= 1e-9 * np.abs(S).max()

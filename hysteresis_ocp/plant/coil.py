@@ -83,7 +83,9 @@ class CoilModel:
         and plain Newton can cycle between two points on either side of the root, each
         inside the shrinking bracket). Up to ``iterations`` corrections
         follow, each with one HEM evaluation; with MX arguments the remaining ones are
-        skipped (a CasADi conditional) once the residual is below RESIDUAL_TOL.
+        skipped (a CasADi conditional) once the residual is below RESIDUAL_TOL or the
+        Newton step below the rounding of H (where every further iteration would leave
+        H, and so everything else, as it is).
         """
         c_R = 0.5 * dt * self.R / (self.flux_gain * self.n)   # residual per A/m from R
         H_k = self.field(i_k)
@@ -101,12 +103,16 @@ class CoilModel:
             newton = ca.logic_and(ca.logic_and(H_newton > lo, H_newton < hi),
                                   ca.fabs(step) <= 0.5 * last)
             # below rounding the Newton point coincides with a bracket end: stay put
-            settled = ca.fabs(step) <= 1e-13 * ca.fabs(H) + 1e-12
+            settled = stalled(H, r, d)
             H_next = ca.if_else(settled, H, ca.if_else(newton, H_newton, 0.5 * (lo + hi)))
             last = ca.if_else(newton, ca.fabs(step), 0.5 * (hi - lo))
             r, d, x, M = evaluate(H_next, x_k, lam_k, i_k, v_mean)
             return (H_next, ca.if_else(r < 0, H_next, lo), ca.if_else(r > 0, H_next, hi),
                     r, d, x, M, last)
+
+        def stalled(H, r, d):
+            """The Newton step is below the rounding of H: no iteration can move H."""
+            return ca.fabs(r / d) <= 1e-13 * ca.fabs(H) + 1e-12
 
         r, d, x, M = evaluate(H, x_k, lam_k, i_k, v_mean)
         lo = ca.if_else(r > 0, H - r / slope_min, H)
@@ -116,8 +122,13 @@ class CoilModel:
         if isinstance(H, ca.MX):
             body = self._conditional_iteration(iteration, state, ctx)
             for _ in range(iterations):
-                settled = ca.fabs(state[3]) <= RESIDUAL_TOL
-                state = body(ca.logic_not(settled), *state, *ctx)
+                # done: the residual is below tolerance, or it is as small as rounding
+                # lets it get (with a sharp kernel the slope dM/dH is so large that one
+                # unit in the last place of H moves the residual by more than
+                # RESIDUAL_TOL; those iterations would all be no-ops)
+                done = ca.logic_or(ca.fabs(state[3]) <= RESIDUAL_TOL,
+                                   stalled(state[0], state[3], state[4]))
+                state = body(ca.logic_not(done), *state, *ctx)
         else:
             for _ in range(iterations):
                 state = iteration(*state, *ctx)
