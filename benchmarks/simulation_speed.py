@@ -2,11 +2,12 @@
 
 Run:  python benchmarks/simulation_speed.py [--seconds 1.0]
 
-For the default grid (configs/oty77.yaml, 8 x 32 kernels) and a fine grid (16 x 64), one
-second of a 300 Hz, 1 V DAC sine at the 10 kHz rig rate after the magnetization half
-cycle. Prints the build time (CasADi graph and C compilation, or loading the cached
-library) separately from the simulation time. Target of issue 2: real-time factor >= 100
-on the default grid.
+For the default grid (configs/oty77.yaml, 8 x 32 kernels), a fine grid (16 x 64) and the
+virtual rig of the experiments (configs/oty77-rig.yaml: distributed rod, sharp kernel on
+24 x 96), one second of a 300 Hz, 1 V DAC sine at the 10 kHz rig rate after the
+magnetization half cycle. Prints the build time (CasADi graph and C compilation, or
+loading the cached library) and the half cycle's time separately from the simulation
+time. Target of issue 2: real-time factor >= 100 on the default grid.
 """
 from __future__ import annotations
 
@@ -27,7 +28,9 @@ def measure(cfg, seconds: float) -> dict:
     act = Actuator(cfg)
     act.step_function
     build = time.perf_counter() - t0
+    t0 = time.perf_counter()
     prepared = prepare(act)
+    protocol = time.perf_counter() - t0
     n = int(round(seconds / act.dt))
     u = np.sin(2 * np.pi * 300 * act.dt * np.arange(n))
     act.simulate(u[:10], s0=prepared.state)          # runner for the chunk size, warm
@@ -35,6 +38,7 @@ def measure(cfg, seconds: float) -> dict:
     act.simulate(u, s0=prepared.state)
     wall = time.perf_counter() - t0
     return {"kernels": act.hem.n, "substeps": act.substeps, "build_s": build,
+            "protocol_s": protocol,
             "wall_s": wall, "us_per_sample": 1e6 * wall / n, "real_time_factor": seconds / wall}
 
 
@@ -45,13 +49,14 @@ def main():
     base = read_config_data(resolve_config_path("oty77.yaml"))
     grids = {"default 8x32": load_config("oty77.yaml"),
              "fine 16x64": validate_config(deep_merge(
-                 base, {"material": {"grid": {"n_coercive": 16, "n_interaction": 64}}}))}
-    print(f"{'grid':14s} {'kernels':>7s} {'substeps':>8s} {'build s':>8s} {'us/sample':>10s} "
-          f"{'real-time factor':>17s}")
+                 base, {"material": {"grid": {"n_coercive": 16, "n_interaction": 64}}})),
+             "rig 24x96": load_config("oty77-rig.yaml")}
+    print(f"{'grid':14s} {'kernels':>7s} {'substeps':>8s} {'build s':>8s} {'half cycle s':>12s} "
+          f"{'us/sample':>10s} {'real-time factor':>17s}")
     for name, cfg in grids.items():
         r = measure(cfg, args.seconds)
         print(f"{name:14s} {r['kernels']:7d} {r['substeps']:8d} {r['build_s']:8.2f} "
-              f"{r['us_per_sample']:10.1f} {r['real_time_factor']:17.3f}")
+              f"{r['protocol_s']:12.2f} {r['us_per_sample']:10.1f} {r['real_time_factor']:17.3f}")
 
 
 if __name__ == "__main__":
