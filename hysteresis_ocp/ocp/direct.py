@@ -209,12 +209,12 @@ class MultipleShooting:
                 "ipopt.mu_strategy": ip.mu_strategy, "ipopt.print_level": ip.print_level,
                 "print_time": False, "ipopt.sb": "yes",
                 "jac_g": self.jac_g, "hess_lag": self.hessian_function(self.hessian == "exact"),
-                # MUMPS: METIS ordering (ICNTL(7) = 5; time per iteration at 1 kHz, 25 /
-                # 105 / 205 samples: 47 / 247 / 711 ms, against AMD's 63 / 278 / 901 ms and
-                # 8.2 s against 3.2 s at 430 samples on the rod model) and diagonal
-                # scaling (ICNTL(8) = 1), not the automatic choice (77), which cost 2-3x
-                # per iteration and made iteration counts erratic (default config, 100 Hz:
-                # 15 iterations and 25 s against 76 and 216 s; docs/ocp.md, "Linear solver")
+                # MUMPS: METIS ordering (ICNTL(7) = 5; per iteration at 1 kHz, 25 / 105 /
+                # 205 samples: 105 / 260 / 540 ms against AMD's 114 / 314 / 931 ms) and
+                # diagonal scaling (ICNTL(8) = 1), not the automatic choice (77), which
+                # cost 2-3x per iteration and made iteration counts erratic (default
+                # config, 100 Hz: 15 iterations and 20 s against 76 and 216 s);
+                # docs/ocp.md, "Linear solver"
                 "ipopt.mumps_pivot_order": 5, "ipopt.mumps_scaling": 1,
                 **{f"ipopt.{k}": v for k, v in ip.options.items()}}
         if self.hessian == "gauss-newton":
