@@ -273,3 +273,26 @@ def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_pat
     s = json.loads((out / "summary.json").read_text())
     assert s["lead_in_samples"] == 5
     assert s["percent_rms_error_true"] < 0.5       # the design model itself, DAC quantized
+
+
+def test_the_rigs_protocol_shared_through_a_file_gives_the_same_runs(tmp_path):
+    """A sweep's processes share the rig's magnetization protocol through a file: the one
+    that reads it runs exactly what the one that computed it runs (the protocol's noisy
+    last measurement included, which sets the loop's first error)."""
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
+                  numerics={"substeps": 1},
+                  rig={"noise": {"displacement_V_rms": 4e-4, "current_V_rms": 1e-4, "seed": 3}})
+    path = tmp_path / "prepared.npz"
+    first = ClosedLoop(Actuator(cfg))
+    computed = first.prepared(path)
+    assert path.exists() and computed.magnetization is not None
+    second = ClosedLoop(Actuator(cfg))
+    read = second.prepared(path)
+    assert np.array_equal(read.state, computed.state)
+    assert (read.y_remnant, read.y_meas_remnant) == (computed.y_remnant, computed.y_meas_remnant)
+    assert np.array_equal(read.magnetization["y_meas"], computed.magnetization["y_meas"])
+    n = 40
+    r = 5e-6 * np.sin(2 * np.pi * 500 * first.dt * np.arange(n + 1))
+    noise = np.random.default_rng(0).standard_normal((2, n)) * 1e-4
+    a, b = first.run(r, noise=noise), second.run(r, noise=noise)
+    assert np.array_equal(a["y_meas"], b["y_meas"]) and np.array_equal(a["u"], b["u"], equal_nan=True)

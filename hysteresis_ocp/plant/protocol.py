@@ -6,7 +6,9 @@ drive starts at zero displacement (both the true and the measured one).
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +33,30 @@ class PreparedRig:
     y_remnant: float          # true displacement at drive start, m
     y_meas_remnant: float     # what the rig measured then, m
     magnetization: SimulationResult | None
+
+    def save(self, path: str | Path) -> None:
+        """Write to an .npz file, atomically (a reader never sees a partial file)."""
+        path = Path(path)
+        arrays = {"state": self.state, "remnants": np.array([self.y_remnant, self.y_meas_remnant])}
+        if self.magnetization is not None:
+            m = self.magnetization
+            arrays.update(mag_t=m.t, mag_state=m.state,
+                          **{f"mag_signal_{k}": v for k, v in m.signals.items()})
+        partial = path.with_name(f"{path.name}.{os.getpid()}.partial.npz")
+        np.savez(partial, **arrays)
+        os.replace(partial, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "PreparedRig":
+        """What :meth:`save` wrote (the protocol's signals too; its per-sample states,
+        which ``prepare`` does not keep either, are not stored)."""
+        with np.load(path) as f:
+            mag = None
+            if "mag_t" in f:
+                signals = {k[len("mag_signal_"):]: f[k] for k in f.files if k.startswith("mag_signal_")}
+                mag = SimulationResult(f["mag_t"], signals, f["mag_state"])
+            y, y_meas = f["remnants"]
+            return cls(f["state"], float(y), float(y_meas), mag)
 
 
 def prepare(act: Actuator) -> PreparedRig:
