@@ -288,6 +288,7 @@ def test_the_rigs_protocol_shared_through_a_file_gives_the_same_runs(tmp_path):
     assert path.exists() and computed.magnetization is not None
     second = ClosedLoop(Actuator(cfg))
     read = second.prepared(path)
+    assert not hasattr(second.act, "_rng")       # read, not run again (no noise drawn)
     assert np.array_equal(read.state, computed.state)
     assert (read.y_remnant, read.y_meas_remnant) == (computed.y_remnant, computed.y_meas_remnant)
     assert np.array_equal(read.magnetization["y_meas"], computed.magnetization["y_meas"])
