@@ -166,7 +166,7 @@ class MultipleShooting:
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
         if p.current_rms is not None:
-            extra.append(ca.sumsqr(S[act.layout.i, :]) / N)
+            extra.append(p.mean_square_current(S[act.layout.i, :]))
         g_stage = ca.vec(stage.map(N)(SP, V))
         g_extra = ca.vertcat(*extra)
         g_all = ca.vertcat(g_stage, g_extra)

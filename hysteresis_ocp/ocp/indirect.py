@@ -244,8 +244,9 @@ class Indirect:
         out = []
         if np.max(np.abs(u)) > p.u_max:
             out.append(f"the DAC range (|u| up to {np.max(np.abs(u)):.3g} V > {p.u_max:g} V)")
-        if p.current_rms is not None and np.sqrt(np.mean(i[1:] ** 2)) > p.current_rms * (1 + 1e-9):
-            out.append(f"the rms current bound ({np.sqrt(np.mean(i[1:] ** 2)):.3g} A > "
+        if not p.keeps_rms_current(i, rtol=1e-9):
+            rms = np.sqrt(float(p.mean_square_current(i[1:])))
+            out.append(f"the rms current bound ({rms:.3g} A > "
                        f"{p.current_rms:g} A)")
         return out
 

@@ -93,6 +93,17 @@ class TrackingProblem:
         return (0.5 * self.dt * (self.Q * ca.sumsqr(e) + self.R * ca.sumsqr(u)
                                  + self.Rd * ca.sumsqr(du)) + 0.5 * self.P * e[-1] ** 2)
 
+    def mean_square_current(self, i):
+        """Mean square of the coil current over the drive's samples 1..N (A^2): what the
+        rms bound keeps within current_rms^2. For CasADi or numpy rows of N values."""
+        return ca.sumsqr(i) / self.N
+
+    def keeps_rms_current(self, i, rtol: float) -> bool:
+        """Whether currents i at samples 0..N keep the rms bound to ``rtol`` (no bound:
+        True)."""
+        return (self.current_rms is None
+                or float(self.mean_square_current(i[1:])) <= (self.current_rms * (1 + rtol)) ** 2)
+
     def window(self, start: int, end: int, state: np.ndarray) -> "TrackingProblem":
         """The part of this problem over drive samples start..end (inputs start..end-1),
         from ``state`` at sample ``start``: its share of the lead-in and the reference,

@@ -75,8 +75,7 @@ def solve_in_windows(problem: TrackingProblem, samples: int, overlap: int,
     e = (y - r_full) * p.tracked
     cost = float(p.cost(e[1:], u)) if success else float("nan")
     error = percent_rms_error(y[p.tracked], p.reference) if success else float("nan")
-    rms_ok = p.current_rms is None or not success or np.sqrt(np.mean(i[1:] ** 2)) <= p.current_rms * (1 + 1e-6)
-    if not rms_ok:
+    if success and not p.keeps_rms_current(i, rtol=1e-6):
         status, success = "rms current over the drive above the coil rating", False
     return OCPResult(
         t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full, states=S,
