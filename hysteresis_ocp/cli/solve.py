@@ -6,7 +6,6 @@ import sys
 import time
 
 import numpy as np
-import scipy.io
 
 from ..config import load_config, validate_config
 from ..config.loader import deep_merge
@@ -106,9 +105,9 @@ def run(args) -> int:
         if r.y_replay is not None:
             columns["y_replay_m"] = r.y_replay
         io.write_csv(d / "control.csv", columns)
-        scipy.io.savemat(d / "control.mat", {"t_s": r.t, "V_dac_V": r.u, "i_A": r.i,
-                                             "H_A_per_m": r.H, "y_pred_m": r.y,
-                                             "r_m": r.reference, "Ts_s": 1 / cfg.rig.sample_rate_Hz})
+        io.write_mat(d / "control.mat", {"t_s": r.t, "V_dac_V": r.u, "i_A": r.i,
+                                       "H_A_per_m": r.H, "y_pred_m": r.y,
+                                       "r_m": r.reference, "Ts_s": 1 / cfg.rig.sample_rate_Hz})
         io.write_json(d / "summary.json", {
             "success": r.usable, "ipopt_success": None if indirect else r.success,
             "solver_success": r.success, "status": r.status,

@@ -4,19 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .pi import PPM, pi_frequency_response  # noqa: E402
+from ..figures import subplots
+from .pi import PPM, pi_frequency_response
 
 COLORS = {"paper": "C0", "designed": "C3"}
 
 
 def _bode(title: str):
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True)
+    fig, ax = subplots(2, 1, figsize=(8, 6.4), sharex=True)
     for a in ax:
         a.set_xscale("log")
         a.grid(alpha=0.3, which="both")
@@ -29,7 +26,6 @@ def _bode(title: str):
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def _deg(H):
@@ -54,7 +50,7 @@ def loop_response(path: Path, f, fs, dt, gains: dict, loops: dict, length_m: flo
                   title: str) -> None:
     """Figure 7: (a) the PI controller D (in V per ppm of ``length_m``), (b) the loop D P,
     both gain sets."""
-    fig, ax = plt.subplots(2, 2, figsize=(12, 6.4), sharex=True)
+    fig, ax = subplots(2, 2, figsize=(12, 6.4), sharex=True)
     for name, g in gains.items():
         c = COLORS.get(name)
         D = pi_frequency_response(f, g, dt)
@@ -98,7 +94,7 @@ def closed_loop_response(path: Path, f, fs, loops: dict, title: str) -> None:
 def tracking(path: Path, res, title: str) -> None:
     """Reference and measured displacement, tracking error, DAC voltage."""
     t = res.t * 1e3
-    fig, ax = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    fig, ax = subplots(3, 1, figsize=(9, 7), sharex=True)
     ax[0].plot(t, res["r"] * 1e6, "k--", lw=1, label="reference")
     ax[0].plot(t, res["y_meas"] * 1e6, lw=1, label="measured")
     ax[0].set_ylabel("displacement (µm)")

@@ -84,6 +84,13 @@ def write_json(path: Path, obj) -> None:
     path.write_text(json.dumps(obj, indent=2, default=_jsonable) + "\n")
 
 
+def write_mat(path: Path, arrays: dict) -> None:
+    """Named arrays and scalars to a MATLAB .mat file (scipy.io, imported on first use)."""
+    import scipy.io
+
+    scipy.io.savemat(path, arrays)
+
+
 def _jsonable(o):
     if isinstance(o, np.generic):
         return o.item()

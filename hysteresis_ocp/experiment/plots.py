@@ -3,17 +3,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from ..figures import subplots
 
 
 def loops(path: Path, V, i, y, title: str) -> None:
     """Displacement-current and current-voltage loops (analogues of paper Figs. 4 and 5).
 
     V: amplifier output voltage (V), i: current (A), y: displacement (m)."""
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig, ax = subplots(1, 2, figsize=(10, 4.2))
     ax[0].plot(i, y * 1e6, lw=1)
     ax[0].set(xlabel="current (A)", ylabel="displacement (µm)", title="displacement-current")
     ax[1].plot(V, i, lw=1)
@@ -23,12 +20,11 @@ def loops(path: Path, V, i, y, title: str) -> None:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def signals(path: Path, t, traces: list[tuple[str, object, str]], title: str) -> None:
     """Stacked time series; traces are (label, values, unit)."""
-    fig, ax = plt.subplots(len(traces), 1, figsize=(9, 2.0 * len(traces)), sharex=True)
+    fig, ax = subplots(len(traces), 1, figsize=(9, 2.0 * len(traces)), sharex=True)
     for a, (label, v, unit) in zip(ax, traces):
         a.plot(t * 1e3, v, lw=1)
         a.set_ylabel(f"{label} ({unit})")
@@ -37,14 +33,13 @@ def signals(path: Path, t, traces: list[tuple[str, object, str]], title: str) ->
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def tracking_grid(path: Path, panels, labels: dict, title: str, window: float | None = None) -> None:
     """Per panel (title, {controller: table}, y column): reference and each controller's
     displacement above, its tracking error below (Figures 9 and 10). ``window``: show
     only the last so many seconds."""
-    fig, ax = plt.subplots(2, len(panels), figsize=(3.6 * len(panels) + 1, 5.5), squeeze=False)
+    fig, ax = subplots(2, len(panels), figsize=(3.6 * len(panels) + 1, 5.5), squeeze=False)
     for j, (name, tables, y_col) in enumerate(panels):
         for k, (ctl, tab) in enumerate(tables.items()):
             t, r, y = tab["t_s"], tab["r_m"], tab[y_col]
@@ -61,12 +56,11 @@ def tracking_grid(path: Path, panels, labels: dict, title: str, window: float | 
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def currents(path: Path, panels, labels: dict, title: str) -> None:
     """Per panel (title, {controller: table}): the coil current of each controller (Figure 11)."""
-    fig, ax = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False)
+    fig, ax = subplots(1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False)
     for j, (name, tables) in enumerate(panels):
         for ctl, tab in tables.items():
             ax[0, j].plot(tab["t_s"] * 1e3, tab["i_A"], lw=1, label=labels[ctl])
@@ -76,4 +70,3 @@ def currents(path: Path, panels, labels: dict, title: str) -> None:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

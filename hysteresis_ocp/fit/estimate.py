@@ -24,7 +24,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..config.schema import ActuatorConfig
 from ..errors import InputError
@@ -209,6 +208,8 @@ def fit(problem: Problem, max_evaluations: int = 60, progress=None) -> FitResult
     q = problem.start()
     sol = None
     for stage in ("nominal noise", "estimated noise"):
+        from scipy.optimize import least_squares   # imported here: only fits need it
+
         sol = least_squares(problem.residuals, q,
                             jac=lambda q: problem.weighted(q)[1], bounds=bounds,
                             method="trf", x_scale=1.0, xtol=1e-9, ftol=1e-12, gtol=1e-10, max_nfev=max_evaluations)

@@ -11,6 +11,7 @@ import numpy as np
 import yaml
 
 from ..experiment import io
+from ..figures import subplots
 from .estimate import FitResult, Problem
 
 MAGNETIZATION_SCALE = ("material.chi_m", "material.M_R_A_per_m")
@@ -149,9 +150,8 @@ def write_outputs(folder: Path, problem: Problem, r: FitResult, title: str, fitt
 
 
 def _loops(path, d, y, V_applied, rV, mask, title):
-    from ..experiment.plots import plt     # pyplot with the Agg backend selected
     n = 2 if V_applied is not None else 1
-    fig, ax = plt.subplots(1, n, figsize=(5.2 * n, 4.2), squeeze=False)
+    fig, ax = subplots(1, n, figsize=(5.2 * n, 4.2), squeeze=False)
     a = ax[0, 0]
     a.plot(d.i[mask], d.y[mask] * 1e6, ".", ms=2, color="0.5", label="measured")
     a.plot(d.i[mask], y[mask] * 1e6, lw=1, color="C3", label="fitted")
@@ -170,4 +170,3 @@ def _loops(path, d, y, V_applied, rV, mask, title):
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -33,7 +33,6 @@ import time
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import minimize
 
 from ..errors import InputError
 from ..metrics import percent_rms_error
@@ -205,6 +204,8 @@ class Indirect:
                             "time_s": time.perf_counter() - t0})
 
         record(H0 / FIELD_SCALE)                      # iteration 0: the start
+        from scipy.optimize import minimize   # imported here: only this solver needs it
+
         opt = minimize(fun, H0 / FIELD_SCALE, jac=True, method="L-BFGS-B", callback=record,
                        bounds=[(lo / FIELD_SCALE, hi / FIELD_SCALE)] * p.N,
                        options={"maxiter": self.max_iter, "maxfun": 4 * self.max_iter,

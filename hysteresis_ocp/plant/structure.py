@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from ..config.schema import ActuatorConfig, Lumped, Rod
 
@@ -114,6 +113,8 @@ def foh_discretize(ss: StateSpace, dt: float):
     big[:n, :n] = ss.A * dt
     big[:n, n:n + m] = ss.B * dt
     big[n:n + m, n + m:] = np.eye(m)
+    import scipy.linalg   # here, not at the top: its import takes longer than an actuator build
+
     E = scipy.linalg.expm(big)
     Phi, Gam, Lam = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
     return Phi, Gam - Lam, Lam
