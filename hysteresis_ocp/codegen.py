@@ -1,10 +1,15 @@
-"""Compile CasADi Functions to C once and reuse the shared library.
+"""Compile CasADi Functions to C once and reuse the shared library; keep derived
+Functions (a Jacobian) that take long to build.
 
 The model equations stay CasADi expressions; this only changes how they are evaluated:
 CasADi generates C for a Function, gcc builds a shared library in a cache folder keyed
 by a hash of the generated code, and ``casadi.external`` loads it. The same code on the
 same machine is compiled once (seconds), later runs load it in milliseconds. Without a C
 compiler the Function is returned as it is and runs in CasADi's virtual machine.
+
+``derived`` keeps a Function built from another one (its Jacobian, say) in the same
+folder, keyed by a hash of the other's serialization: whatever changes the source
+expression (parameters, code) changes the key.
 """
 from __future__ import annotations
 
@@ -29,6 +34,38 @@ def cache_dir() -> Path:
 
 def compiler_available() -> bool:
     return os.environ.get("HOCP_NO_COMPILE", "") == "" and shutil.which(CC) is not None
+
+
+_DERIVED: dict[str, ca.Function] = {}
+
+
+def derived(name: str, source: ca.Function, build) -> ca.Function:
+    """``build()``, a Function that depends only on ``source``: built once per source and
+    machine, then loaded from the cache (and kept in memory for this process)."""
+    digest = hashlib.sha256((source.serialize() + name + ca.__version__).encode()).hexdigest()[:16]
+    key = f"{name}-{digest}"
+    if key in _DERIVED:
+        return _DERIVED[key]
+    target = cache_dir() / f"{key}.casadi"
+    f = None
+    if target.exists():
+        try:
+            f = ca.Function.load(str(target))
+        except RuntimeError:      # a file from another casadi build: build it again
+            f = None
+    if f is None:
+        f = build()
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            partial = target.with_suffix(f".{os.getpid()}.tmp")
+            f.save(str(partial))
+            os.replace(partial, target)   # atomic, as for the compiled libraries
+        except OSError:
+            pass                          # an unwritable cache costs time, not results
+    if len(_DERIVED) >= 8:                # a sweep over many models: keep the latest
+        _DERIVED.pop(next(iter(_DERIVED)))
+    _DERIVED[key] = f
+    return f
 
 
 def compile_function(f: ca.Function) -> ca.Function:

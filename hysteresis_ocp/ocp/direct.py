@@ -32,6 +32,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from .. import codegen
 from ..config.loader import ConfigError
 from ..plant.protocol import run_drive
 from ..metrics import percent_rms_error
@@ -114,23 +115,27 @@ class MultipleShooting:
 
     # --- NLP -------------------------------------------------------------------------
     def _stage_expression(self):
-        """(sp, v, c): the stage constraints c(sp, v) in scaled variables, SX; built once
-        (the Jacobian and, for the exact Hessian, the stage Hessian differentiate it)."""
+        """(sp, v, sc, c): the stage constraints c(sp, v; sc) in scaled variables, SX,
+        with the state scaling sc a parameter, so that they (and their derivatives) depend
+        on the model only and are shared by every problem on it; built once."""
         if hasattr(self, "_stage"):
             return self._stage
-        ns, m, sc = self.ns, self.m, ca.DM(self.s_scale)
-        sp, v = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv)
-        Ms = self.s_scale[self.act.layout.M]
+        ns, m = self.ns, self.m
+        sp, v, sc = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv), ca.SX.sym("sc", ns)
+        Ms = sc[self.act.layout.M]
         s_next, res = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE, v[1 + m:1 + 2 * m] * Ms)
-        res_scale = ca.DM([{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds])
-        self._stage = sp, v, ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
+        res_scale = ca.vertcat(*[{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds])
+        self._stage = sp, v, sc, ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
         return self._stage
 
     def _stage_functions(self):
-        """The stage constraints and their Jacobian in z = (sp, v), SX Functions."""
-        sp, v, c = self._stage_expression()
-        return (ca.Function("stage", [sp, v], [c]),
-                ca.Function("stage_jac", [sp, v], [ca.jacobian(c, ca.vertcat(sp, v))]))
+        """The stage constraints and their Jacobian in z = (sp, v), SX Functions of
+        (sp, v, sc); the Jacobian takes a second to build and comes from the cache."""
+        sp, v, sc, c = self._stage_expression()
+        stage = ca.Function("stage", [sp, v, sc], [c])
+        jac = codegen.derived("stage_jac", stage, lambda: ca.Function(
+            "stage_jac", [sp, v, sc], [ca.jacobian(c, ca.vertcat(sp, v))]))
+        return stage, jac
 
     def _build(self):
         p, act, N, ns, m = self.problem, self.act, self.problem.N, self.ns, self.m
@@ -167,12 +172,13 @@ class MultipleShooting:
         extra = []                               # cheap constraints, differentiated by CasADi
         if p.current_rms is not None:
             extra.append(p.mean_square_current(S[act.layout.i, :]))
-        g_stage = ca.vec(stage.map(N)(SP, V))
+        sc = ca.DM(self.s_scale)
+        g_stage = ca.vec(stage.map(N)(SP, V, sc))
         g_extra = ca.vertcat(*extra)
         g_all = ca.vertcat(g_stage, g_extra)
 
         # Jacobian: stage k's rows touch s[k] (tail of v[k-1]) and v[k], a contiguous range
-        blocks = ca.horzsplit(jac.map(N)(SP, V), nz)
+        blocks = ca.horzsplit(jac.map(N)(SP, V, sc), nz)
         rows = [ca.horzcat(blocks[0][:, ns:], ca.MX(nc, (N - 1) * nv))]
         for k in range(1, N):
             start = (k - 1) * nv + head
@@ -242,12 +248,14 @@ class MultipleShooting:
         sparse, each moment fraction couples only to itself and the fields), placed in
         the NLP's variables. Stage blocks overlap only with their neighbours, so even and
         odd stages each form one block-diagonal matrix."""
-        sp, v, c = self._stage_expression()
+        sp, v, sc, c = self._stage_expression()
         z, mult = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
-        hess = ca.Function("stage_hess", [sp, v, mult], [ca.hessian(ca.dot(mult, c), z)[0]])
+        hess = codegen.derived("stage_hess", ca.Function("stage", [sp, v, sc], [c]),
+                               lambda: ca.Function("stage_hess", [sp, v, sc, mult],
+                                                   [ca.hessian(ca.dot(mult, c), z)[0]]))
         nv, ns, head = self.nv, self.ns, self.head
         nz = ns + nv
-        hb = ca.horzsplit(hess.map(N)(SP, V, ca.reshape(lam, c.numel(), N)), nz)
+        hb = ca.horzsplit(hess.map(N)(SP, V, ca.DM(self.s_scale), ca.reshape(lam, c.numel(), N)), nz)
         parity = []
         for first in (0, 1):
             parts, size = [], 0

@@ -1,0 +1,45 @@
+"""The cache of derived Functions: built once per source, loaded after, keyed by source."""
+import casadi as ca
+import numpy as np
+
+from hysteresis_ocp import codegen
+
+
+def _source(c):
+    x = ca.SX.sym("x", 3)
+    return x, ca.Function("src", [x], [c * ca.sin(x) * x[0]])
+
+
+def test_a_derived_function_is_built_once_then_loaded_with_the_same_values(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOCP_CACHE", str(tmp_path))
+    monkeypatch.setattr(codegen, "_DERIVED", {})
+    x, src = _source(2.0)
+    builds = []
+
+    def build():
+        builds.append(1)
+        return ca.Function("src_jac", [x], [ca.jacobian(src(x), x)])
+
+    first = codegen.derived("jac", src, build)
+    assert len(builds) == 1 and len(list(tmp_path.glob("jac-*.casadi"))) == 1
+    codegen._DERIVED.clear()                       # a new process: only the file is left
+    again = codegen.derived("jac", src, build)
+    assert len(builds) == 1
+    z = np.array([0.3, -1.2, 2.0])
+    np.testing.assert_array_equal(np.array(again(z)), np.array(first(z)))
+    np.testing.assert_allclose(np.array(first(z)), np.array(ca.Function(
+        "ref", [x], [ca.jacobian(2.0 * ca.sin(x) * x[0], x)])(z)), rtol=1e-15)
+
+
+def test_another_source_gets_its_own_entry(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOCP_CACHE", str(tmp_path))
+    monkeypatch.setattr(codegen, "_DERIVED", {})
+    built = []
+    for c in (2.0, 3.0):
+        x, src = _source(c)
+        f = codegen.derived("jac", src, lambda: built.append(c) or ca.Function(
+            "src_jac", [x], [ca.jacobian(src(x), x)]))
+        z = np.array([0.5, 0.1, -0.7])
+        np.testing.assert_allclose(np.array(f(z)).diagonal()[1:],
+                                   c * np.cos(z[1:]) * z[0], rtol=1e-14)
+    assert built == [2.0, 3.0] and len(list(tmp_path.glob("jac-*.casadi"))) == 2
