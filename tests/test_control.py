@@ -275,25 +275,35 @@ def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_pat
     assert s["percent_rms_error_true"] < 0.5       # the design model itself, DAC quantized
 
 
-def test_the_rigs_protocol_shared_through_a_file_gives_the_same_runs(tmp_path):
-    """A sweep's processes share the rig's magnetization protocol through a file: the one
-    that reads it runs exactly what the one that computed it runs (the protocol's noisy
-    last measurement included, which sets the loop's first error)."""
+def test_the_protocol_read_from_the_cache_gives_the_same_runs(tmp_path, monkeypatch):
+    """The rig's magnetization protocol is kept in the cache: a second rig of the same
+    config reads it (no simulation) and then runs exactly what the first runs: the
+    protocol's noisy last measurement included, which sets the loop's first error, and
+    its own noise stream advanced past the protocol alike."""
+    monkeypatch.setenv("HOCP_CACHE", str(tmp_path))
     cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
                   numerics={"substeps": 1},
                   rig={"noise": {"displacement_V_rms": 4e-4, "current_V_rms": 1e-4, "seed": 3}})
-    path = tmp_path / "prepared.npz"
     first = ClosedLoop(Actuator(cfg))
-    computed = first.prepared(path)
-    assert path.exists() and computed.magnetization is not None
+    computed = first.prepared()
+    assert computed.magnetization is not None
+    assert len(list((tmp_path / "protocol").glob("prepared-*.npz"))) == 1
     second = ClosedLoop(Actuator(cfg))
-    read = second.prepared(path)
-    assert not hasattr(second.act, "_rng")       # read, not run again (no noise drawn)
+    simulated = []
+    with monkeypatch.context() as m:
+        m.setattr(second.act, "simulate", lambda *a, **k: simulated.append(1))
+        read = second.prepared()
+    assert simulated == []                       # read, not run again
     assert np.array_equal(read.state, computed.state)
     assert (read.y_remnant, read.y_meas_remnant) == (computed.y_remnant, computed.y_meas_remnant)
     assert np.array_equal(read.magnetization["y_meas"], computed.magnetization["y_meas"])
     n = 40
     r = 5e-6 * np.sin(2 * np.pi * 500 * first.dt * np.arange(n + 1))
-    noise = np.random.default_rng(0).standard_normal((2, n)) * 1e-4
-    a, b = first.run(r, noise=noise), second.run(r, noise=noise)
+    a, b = first.run(r), second.run(r)           # each rig's own noise, after the protocol
     assert np.array_equal(a["y_meas"], b["y_meas"]) and np.array_equal(a["u"], b["u"], equal_nan=True)
+    other = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
+                    numerics={"substeps": 1},
+                    rig={"noise": {"displacement_V_rms": 4e-4, "current_V_rms": 1e-4, "seed": 4}})
+    assert not np.array_equal(ClosedLoop(Actuator(other)).prepared().magnetization["y_meas"],
+                              computed.magnetization["y_meas"])   # another seed: its own entry
+    assert len(list((tmp_path / "protocol").glob("prepared-*.npz"))) == 2

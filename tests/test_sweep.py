@@ -43,7 +43,6 @@ def test_sweep_writes_tables_and_figures_and_hybrid_beats_pi(tmp_path):
     for name in ("tiny.md", "summary.json", "figure9_tracking.png", "figure10_zoom.png",
                  "figure11_currents.png", "runs/500Hz/pi.csv", "runs/500Hz/ocp.csv"):
         assert (out / name).exists(), name
-    assert not list(out.glob(".shared-*"))         # the processes' shared protocol is gone
 
 
 def test_interrupted_sweep_resumes_and_same_seed_gives_same_numbers(tmp_path):

@@ -6,7 +6,6 @@ import multiprocessing
 import os
 import shutil
 import sys
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -78,10 +77,9 @@ def run(args) -> int:
         ctx = multiprocessing.get_context("spawn")
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
         bar = tqdm(total=len(todo), desc=exp.spec.name, unit="case", disable=args.quiet)
-        share = Path(tempfile.mkdtemp(prefix=".shared-", dir=folder))   # this start's
         try:
             futures = [pool.submit(run_units, spec_data, str(path), g,
-                                   [str(runs / u["id"]) for u in g], str(share))
+                                   [str(runs / u["id"]) for u in g])
                        for g in groups]
             for f in as_completed(futures):
                 for rec in f.result():
@@ -97,7 +95,6 @@ def run(args) -> int:
         finally:
             bar.close()
             pool.shutdown(wait=True, cancel_futures=True)
-            shutil.rmtree(share, ignore_errors=True)
     records = tables.load_records(runs, [u["id"] for u in exp.units])
     table = tables.rows(records, exp.spec)
     tables.write_tables(folder, exp.spec.name, table, exp.spec, records)

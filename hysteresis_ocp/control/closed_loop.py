@@ -20,7 +20,6 @@ Timing: the ADC samples y at t_k, u_k is applied at once and held over (t_k, t_k
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -99,22 +98,12 @@ class ClosedLoop:
             self._runners[n] = self._step.mapaccum(n)
         return self._runners[n]
 
-    def prepared(self, share: Path | None = None) -> PreparedRig:
+    def prepared(self) -> PreparedRig:
         """The rig after the magnetization protocol (computed once, reused by every run:
-        the protocol is the same for all of them).
-
-        ``share``: a file through which processes running the same rig share it: read if
-        it exists, else computed and written there. The protocol is deterministic (its
-        sensor noise is the actuator's seeded stream), so either way the numbers are the
-        same; only the actuator's own noise stream is then not advanced past the protocol,
-        so runs that share should pass their noise explicitly, as sweeps do."""
+        the protocol is the same for all of them; ``prepare`` keeps it in the cache, so
+        a sweep's other processes and later commands read it)."""
         if self._prepared is None:
-            if share is not None and Path(share).exists():
-                self._prepared = PreparedRig.load(share)
-            else:
-                self._prepared = prepare(self.act)
-                if share is not None:
-                    self._prepared.save(share)
+            self._prepared = prepare(self.act)
         return self._prepared
 
     def run(self, reference, u_ff=None, gains: PIGains | None = None, controller: str | None = None,

@@ -221,14 +221,12 @@ def _solve_key(design_dump: dict, unit: dict) -> str:
                       sort_keys=True, default=str)
 
 
-def run_units(spec_data: dict, source: str, units: list[dict], folders: list[str],
-              share: Optional[str] = None) -> list[dict]:
+def run_units(spec_data: dict, source: str, units: list[dict], folders: list[str]) -> list[dict]:
     """Run a group of units that share one optimal solve (see ``Experiment.groups``): the
-    first unit that needs it solves, the others reuse its problem and result. ``share``:
-    a folder through which the sweep's processes share the rig's magnetization protocol
-    (``ClosedLoop.prepared``). Returns the records in order; never raises."""
+    first unit that needs it solves, the others reuse its problem and result. Returns the
+    records in order; never raises."""
     shared: dict = {}
-    return [run_unit(spec_data, source, u, f, shared, share) for u, f in zip(units, folders)]
+    return [run_unit(spec_data, source, u, f, shared) for u, f in zip(units, folders)]
 
 
 def _once(shared: dict, key: str, build):
@@ -245,10 +243,9 @@ def _once(shared: dict, key: str, build):
 
 
 def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
-             shared: Optional[dict] = None, share: Optional[str] = None) -> dict:
+             shared: Optional[dict] = None) -> dict:
     """Solve and run one unit; write its files into ``folder`` and return its record.
-    ``shared``: the group's problem and solve, filled by the first unit that needs them;
-    ``share``: see ``run_units``.
+    ``shared``: the group's problem and solve, filled by the first unit that needs them.
 
     Never raises: a failure is recorded (with its reason) in the returned record."""
     t0 = time.perf_counter()
@@ -296,9 +293,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                        "ocp.acceptable_error_percent")
                 record["ocp"]["reason"] = why
         # the rig's protocol after the solve: the process whose solve ends first runs it
-        # and leaves it for the others (the rig's half cycle costs as much as a solve)
-        key = hashlib.sha256(_config_key(plant).encode()).hexdigest()[:16]
-        loop.prepared(None if share is None else Path(share) / f"prepared-{key}.npz")
+        # and leaves it in the cache for the others (it costs as much as a solve)
+        loop.prepared()
         # the rod rests over the lead-in under PI; the hybrid feeds back about the optimal
         # trajectory there (its predicted output), and about the reference from t = 0
         r_rest = np.concatenate([np.zeros(lead), r])

@@ -14,6 +14,7 @@ memory of the first-order hold of the force.
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -219,15 +220,27 @@ class Actuator:
         return ca.mtimes(ca.sparsify(ca.DM(self.C_y)), s[self.layout.z])
 
     @cached_property
+    def _step_mx(self) -> ca.Function:
+        s, u, noise = ca.MX.sym("s", self.layout.size), ca.MX.sym("u"), ca.MX.sym("noise", 2)
+        s_new, out = self.step_expr(s, u, noise)
+        return ca.Function("plant_step", [s, u, noise], [s_new, out],
+                           ["s", "u", "noise"], ["s_next", "out"])
+
+    @cached_property
     def step_function(self) -> ca.Function:
         """plant_step(s, u, noise) -> (s_next, outputs); outputs named in ``OUTPUTS``.
 
         Built in MX around the grid-mapped kernel and compiled (see codegen)."""
-        s, u, noise = ca.MX.sym("s", self.layout.size), ca.MX.sym("u"), ca.MX.sym("noise", 2)
-        s_new, out = self.step_expr(s, u, noise)
-        f = ca.Function("plant_step", [s, u, noise], [s_new, out],
-                        ["s", "u", "noise"], ["s_next", "out"])
-        return compile_function(f) if self.compiled else f
+        return compile_function(self._step_mx) if self.compiled else self._step_mx
+
+    @cached_property
+    def model_digest(self) -> str:
+        """A hash of what one sample computes: the step Function's serialization (every
+        equation and parameter in it, quantization included) and the checks ``simulate``
+        applies to a run. Actuators with equal digests simulate alike."""
+        window = self.cfg.material.grid.field_window_A_per_m
+        text = self._step_mx.serialize() + repr((window, COIL_RESIDUAL_LIMIT, ca.__version__))
+        return hashlib.sha256(text.encode()).hexdigest()
 
     def _runner(self, n: int) -> ca.Function:
         cache = self.__dict__.setdefault("_runners", {})

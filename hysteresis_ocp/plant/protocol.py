@@ -6,12 +6,14 @@ drive starts at zero displacement (both the true and the measured one).
 """
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..codegen import cache_dir
 from ..config.schema import Protocol
 from .actuator import Actuator, SimulationResult
 
@@ -59,15 +61,41 @@ class PreparedRig:
             return cls(f["state"], float(y), float(y_meas), mag)
 
 
-def prepare(act: Actuator) -> PreparedRig:
-    """Run the magnetization part of the protocol from the initial state."""
+def prepare(act: Actuator, cache: bool = True) -> PreparedRig:
+    """Run the magnetization part of the protocol from the initial state.
+
+    With ``cache``, the result is kept in the cache folder (``codegen.cache_dir``) under
+    a hash of everything the run depends on: the actuator's ``model_digest``, its initial
+    state, the protocol's voltage and the sensor noise drawn for it. A later call with
+    the same inputs (another command, a sweep's other process) reads it instead of
+    simulating; the actuator's noise stream advances the same either way."""
     u = magnetization_voltage(act.cfg.protocol, act.dt)
+    s0 = act.initial_state()
     if u.size == 0:
-        s = act.initial_state()
-        out = act.outputs_at(s)
-        return _offsets(act, s, out["y"], out["y_meas"], None)
-    res = act.simulate(u)
-    return _offsets(act, res.state, res["y"][-1], res["y_meas"][-1], res)
+        out = act.outputs_at(s0)
+        return _offsets(act, s0, out["y"], out["y_meas"], None)
+    noise = act.noise(u.size)
+    path = None
+    if cache:
+        h = hashlib.sha256(act.model_digest.encode())
+        for a in (s0, u, noise):
+            h.update(np.ascontiguousarray(a, float).tobytes())
+        h.update(repr(act.cfg.protocol.subtract_remnant).encode())
+        path = cache_dir() / "protocol" / f"prepared-{h.hexdigest()[:24]}.npz"
+        if path.exists():
+            try:
+                return PreparedRig.load(path)
+            except (OSError, ValueError, KeyError):
+                pass                  # unreadable: run it again and replace it
+    res = act.simulate(u, s0=s0, noise=noise)
+    prepared = _offsets(act, res.state, res["y"][-1], res["y_meas"][-1], res)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            prepared.save(path)
+        except OSError:
+            pass                      # an unwritable cache costs time, not results
+    return prepared
 
 
 def _offsets(act, s, y, y_meas, res) -> PreparedRig:
