@@ -52,6 +52,10 @@ def test_wrong_type_is_named():
      "material.interaction.std_A_per_m", "greater than 0"),
     ({"ocp": {"ipopt": {"mu_strategy": "probing"}}}, "ocp.ipopt.mu_strategy",
      "'monotone' or 'adaptive'"),
+    # not-a-number and infinity would pass every bound check and poison the model
+    ({"coil": {"bias_field_A_per_m": float("nan")}}, "coil.bias_field_A_per_m", "finite number"),
+    ({"force": {"a1_N_per_A_m": float("inf")}}, "force.a1_N_per_A_m", "finite number"),
+    ({"material": {"tau_s": float("inf")}}, "material.tau_s", "finite number"),
 ])
 def test_non_physical_values_name_key_and_range(sections, where, allowed):
     msg = bad(**sections)

@@ -164,6 +164,22 @@ def test_leaving_the_field_window_is_an_error():
         act.simulate(np.full(50, 1.0))
 
 
+def test_a_run_with_non_finite_values_is_an_error_not_a_result():
+    """A config built in code skips validation; a NaN in it must not come out as a run.
+    A NaN command is refused too (the DAC's clamp would turn it into full scale)."""
+    from hysteresis_ocp.plant.actuator import ModelRangeError
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
+                  protocol={"magnetization": None})
+    u = np.full(20, 0.5)
+    Actuator(cfg).simulate(u)
+    broken = cfg.model_copy(update={"force": cfg.force.model_copy(update={"a1_N_per_A_m": np.nan})})
+    with pytest.raises(ModelRangeError, match="non-finite values of .*y"):
+        Actuator(broken).simulate(u)
+    u[7] = np.nan
+    with pytest.raises(ModelRangeError, match="sample 7"):
+        Actuator(cfg).simulate(u)
+
+
 def test_unsolved_coil_flux_balance_is_an_error_not_a_result():
     """The sharp kernel pins the field at kernel flips; too few coil iterations leave the
     flux balance unsolved, which the simulator refuses; enough iterations solve it, and

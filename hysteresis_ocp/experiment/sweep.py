@@ -44,7 +44,7 @@ NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
 class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
 class Case(_Spec):

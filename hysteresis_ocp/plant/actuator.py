@@ -267,6 +267,11 @@ class Actuator:
     def check_signals(self, sig: dict) -> None:
         """Refuse a run that left the model's field window or in which the coil's flux
         balance was not solved (its numbers would be presented as a simulation)."""
+        bad = [k for k, v in sig.items() if not np.all(np.isfinite(v))]
+        if bad:
+            raise ModelRangeError(
+                f"{self.cfg.name}: the simulation produced non-finite values of "
+                f"{', '.join(bad)}; check the config for values that make the model singular")
         self._check_window(sig["H"])
         r = sig["coil_residual"]
         k = int(np.argmax(r))
@@ -294,6 +299,9 @@ class Actuator:
         With keep_states the result's ``states`` holds the state at every sample
         (columns 0..n), for example to initialize an optimizer."""
         u = np.asarray(u_dac, float).ravel()
+        if not np.all(np.isfinite(u)):
+            raise ModelRangeError(f"{self.cfg.name}: the DAC command is not a finite number at "
+                                  f"sample {int(np.argmin(np.isfinite(u)))}")
         s = self.initial_state() if s0 is None else np.asarray(s0, float)
         noise = self.noise(u.size) if noise is None else np.asarray(noise, float)
         first = self.outputs_at(s)
