@@ -52,6 +52,31 @@ def test_bad_config_file(tmp_path):
                        "structure.lumped.mass_kg", "greater than 0")
 
 
+def test_binary_files_are_clean_errors(tmp_path):
+    blob = tmp_path / "blob.bin"
+    blob.write_bytes(bytes(range(256)) * 4)
+    assert_clean_error(hocp("simulate", "--freq", "100", "--plant", str(blob)),
+                       str(blob), "not a text file")
+    assert_clean_error(hocp("simulate", "--input", str(blob), "--out", str(tmp_path / "o")),
+                       str(blob), "not a CSV text file")
+
+
+def test_an_unexpected_failure_is_one_line_with_its_own_exit_code(monkeypatch, capsys):
+    from hysteresis_ocp.cli import main, simulate
+
+    def boom(args):
+        raise RuntimeError("Error in Function::call for 'x'\n  at casadi.cpp:1: it broke")
+    monkeypatch.setattr(simulate, "run", boom)
+    monkeypatch.delenv("HOCP_TRACEBACK", raising=False)
+    assert main.main(["simulate", "--freq", "100"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hocp simulate: internal error: RuntimeError: at casadi.cpp:1: it broke "
+                   "(HOCP_TRACEBACK=1 shows where)"]
+    monkeypatch.setenv("HOCP_TRACEBACK", "1")
+    with pytest.raises(RuntimeError):
+        main.main(["simulate", "--freq", "100"])
+
+
 @pytest.mark.parametrize("content, fragment", [
     ("t_s,V_dac_V\n0,nan\n0.0001,0.1\n0.0002,0.1\n", "NaN"),
     ("t_s,V_dac_V\n0,0.1\n0.0002,0.2\n0.0003,0.1\n", "uniformly spaced"),

@@ -1,7 +1,10 @@
-"""``hocp``: command-line entry point. Bad input ends in one line on stderr and exit 2."""
+"""``hocp``: command-line entry point. Bad input ends in one line on stderr and exit 2;
+a file the system refuses (permissions, a full disk) too; anything else that goes wrong
+ends in one line and exit 3, with the traceback only if HOCP_TRACEBACK is set."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ..errors import USER_ERRORS
@@ -34,6 +37,17 @@ def main(argv=None) -> int:
     except USER_ERRORS as exc:
         print(f"hocp {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"hocp {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:            # noqa: BLE001 - one line, not a traceback
+        if os.environ.get("HOCP_TRACEBACK"):
+            raise
+        detail = str(exc).strip().splitlines()
+        print(f"hocp {args.command}: internal error: {type(exc).__name__}: "
+              f"{detail[-1].strip() if detail else ''} (HOCP_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

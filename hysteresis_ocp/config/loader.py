@@ -44,6 +44,8 @@ def read_yaml(path: str | Path) -> Any:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file (a YAML config is text)") from None
     try:
         return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:

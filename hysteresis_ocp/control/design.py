@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from ..config.schema import ActuatorConfig
+from ..errors import InputError
 from ..plant.actuator import OUTPUTS, Actuator
 from ..plant.protocol import prepare
 from .closed_loop import ClosedLoop
@@ -175,7 +176,9 @@ def design_pi(f: np.ndarray, P: np.ndarray, dt: float, gain_margin: float = 2.0,
     unit = PIGains(1.0, 1.0 / integral_time_s)
     gm = margins(f, pi_frequency_response(f, unit, dt) * P).gain_margin
     if not np.isfinite(gm):
-        raise ValueError("the loop never reaches -180 deg: the gain-margin rule sets no gain")
+        raise InputError("--gain-margin: the plant's loop never reaches -180 deg, so the "
+                         "gain-margin rule sets no gain; choose them (control.pi in the config, or "
+                         "hocp track --kp)")
     return unit.scaled(gm / gain_margin)
 
 

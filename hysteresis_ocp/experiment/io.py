@@ -107,6 +107,8 @@ def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int =
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    except (UnicodeDecodeError, csv.Error):
+        raise InputError(f"{path}: not a CSV text file") from None
     if not rows:
         raise InputError(f"{path}: empty file")
     header = [h.strip() for h in rows[0]]
