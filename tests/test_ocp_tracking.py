@@ -169,3 +169,15 @@ def test_ipopt_options_override_the_linear_solver_settings():
     assert (default["ipopt.mumps_pivot_order"], default["ipopt.mumps_scaling"]) == (5, 1)
     mine = opts(ipopt={"max_iter": 1, "options": {"mumps_scaling": 77, "mumps_pivot_order": 0}})
     assert (mine["ipopt.mumps_pivot_order"], mine["ipopt.mumps_scaling"]) == (0, 77)
+
+
+def test_a_stop_at_the_acceptable_level_is_not_reported_as_converged():
+    """IPOPT's acceptable level (a looser tolerance after a few iterations) is not the
+    config's tol: CasADi counts it as a success, the result must not."""
+    cfg = variant(**SMALL, ocp={"ipopt": {"tol": 1e-14, "options": {
+        "acceptable_iter": 1, "acceptable_tol": 1e6, "acceptable_constr_viol_tol": 1e6,
+        "acceptable_dual_inf_tol": 1e10, "acceptable_compl_inf_tol": 1e6}}})
+    r = MultipleShooting(tracking_problem(cfg, 1000, periods=1)).solve()
+    assert [ph["status"] for ph in r.stats["hessian_phases"]] == [
+        "Solved_To_Acceptable_Level", "Solved_To_Acceptable_Level"]   # then exact: same stop
+    assert r.stats["success"] and not r.success and not r.usable

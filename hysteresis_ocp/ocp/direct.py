@@ -303,7 +303,7 @@ class MultipleShooting:
         stats = solver.stats()
         phases = [{"hessian": self.hessian, "status": stats["return_status"],
                    "iterations": int(stats["iter_count"])}]
-        if self.hessian == "gauss-newton" and not stats["success"]:
+        if self.hessian == "gauss-newton" and not _converged(stats):
             args.update(x0=sol["x"], lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
             exact = self._exact_solver()
             sol = exact(**args)
@@ -325,7 +325,7 @@ class MultipleShooting:
         return OCPResult(
             t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
             states=np.hstack([s0[:, None], S]),
-            status=stats["return_status"], success=bool(stats["success"]),
+            status=stats["return_status"], success=_converged(stats),
             iterations=sum(ph["iterations"] for ph in phases),
             cost=float(sol["f"]) * self.J_scale, build_s=self.build_s, solve_s=solve_s,
             percent_rms_error=error,
@@ -343,6 +343,12 @@ class MultipleShooting:
         sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
         y = (p.C_out @ sim.states[act.layout.z]).ravel() - p.y_offset
         return {"y_replay": y, "replay_percent_rms_error": percent_rms_error(y[p.tracked], p.reference)}
+
+
+def _converged(stats: dict) -> bool:
+    """IPOPT met ``ocp.ipopt.tol``. CasADi's own ``success`` also counts a stop at the
+    acceptable level or at a merely feasible point, which did not."""
+    return stats["return_status"] == "Solve_Succeeded"
 
 
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
