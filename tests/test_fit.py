@@ -194,6 +194,7 @@ def test_cli_writes_a_config_every_command_loads(cli_case):
     assert proc.returncode == 0 and proc.stdout == "", proc.stderr
     fitted = load_config(d / "fitted.yaml")
     assert fitted.force.a1_N_per_A_m == pytest.approx(65.4, rel=2e-3)
+    assert "\n# solver: " in (d / "fitted.yaml").read_text() and "(converged)" in (d / "fitted.yaml").read_text()
     assert fitted.model_dump(exclude={"force"}) == load_config(d / "start.yaml").model_dump(exclude={"force"})
     assert {p.name for p in (d / "fitted-report").iterdir()} == {
         ".hocp-results", "report.txt", "report.json", "fit-simulate.csv", "loops-simulate.png"}
@@ -211,3 +212,8 @@ def test_cli_writes_a_config_every_command_loads(cli_case):
                        "bad.csv", "no displacement column")
     assert (d / "fitted.yaml").read_bytes() == before and not (d / "other.yaml").exists()
     assert not (d / "other-report").exists()
+    # a fit stopped before converging says so where the next command will read it
+    short = hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--params",
+                 "force.a1_N_per_A_m", "--out", "short.yaml", "--max-evaluations", "1", cwd=d)
+    assert short.returncode == 1 and "before converging" in short.stderr
+    assert "NOT CONVERGED" in (d / "short.yaml").read_text()

@@ -121,8 +121,11 @@ def report_json(problem: Problem, r: FitResult, fitted_path: Path) -> dict:
 
 
 def write_config(path: Path, r: FitResult, header: str) -> None:
-    """The fitted config as YAML (every key written out), replacing path atomically."""
-    text = "".join(f"# {line}\n" for line in header.splitlines())
+    """The fitted config as YAML (every key written out), replacing path atomically; its
+    header says whether the fit converged, since other commands load the file as it is."""
+    verdict = (f"solver: {r.status} (converged)" if r.success else
+               f"solver: {r.status}: NOT CONVERGED, these values are not a calibration")
+    text = "".join(f"# {line}\n" for line in [*header.splitlines(), verdict])
     text += yaml.safe_dump(r.config.model_dump(), sort_keys=False, default_flow_style=None)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text)
