@@ -28,7 +28,7 @@ from ..errors import InputError
 from ..metrics import percent_rms_error
 from ..plant.actuator import OUTPUTS, Actuator
 from ..plant.protocol import PreparedRig, prepare
-from .pi import ZERO, PIGains
+from .pi import ZERO, PIGains, pi_update
 
 CONTROLLERS = ("pi", "open_loop", "hybrid")
 
@@ -83,8 +83,8 @@ class ClosedLoop:
         gains, y_off, noise = ca.MX.sym("gains", 2), ca.MX.sym("y_off"), ca.MX.sym("noise", 2)
         s, integral, y_meas = w[:ns], w[ns], w[ns + 1]
         e = r - y_meas
-        u = u_ff + gains[0] * e + integral            # forward rectangle (pi.py)
-        integral_next = integral + gains[1] * self.dt * e
+        u_pi, integral_next = pi_update(e, integral, PIGains(gains[0], gains[1]), self.dt)
+        u = u_ff + u_pi
         s_next, out = self.act.step_function(s, u, noise)
         y_meas_next = out[OUTPUTS.index("y_meas")] - y_off
         return ca.Function("loop_step", [w, r, u_ff, gains, y_off, noise],
