@@ -11,7 +11,7 @@ from ..control import ClosedLoop, PIGains
 from ..control import design as D
 from ..control.pi import pi_frequency_response
 from ..errors import InputError, check_frequency
-from ..experiment import io
+from .. import io
 from ..control import plots
 from ..ocp.problem import sine_reference
 from ..plant import Actuator

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..config import load_config
 from ..errors import InputError
-from ..experiment import io
+from .. import io
 from ..fit.data import COLUMNS_HELP, read_recording
 from ..fit.estimate import Problem, fit
 from ..fit.params import CATALOGUE

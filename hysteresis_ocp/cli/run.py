@@ -14,7 +14,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ..errors import InputError
-from ..experiment import io, tables
+from .. import io
+from ..experiment import tables
 from ..experiment.sweep import Experiment, run_units
 
 HELP = """Run an experiment file: every case (frequency, periods, amplitude) and every

@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, check_frequency
-from ..experiment import io, plots
+from .. import io
+from ..experiment import plots
 from ..plant import Actuator
 from ..plant.protocol import prepare, run_drive
 from .common import add_config_options, add_output_options, check_positive, load_design_and_plant

@@ -10,7 +10,8 @@ import numpy as np
 from ..config import load_config, validate_config
 from ..config.loader import deep_merge
 from ..errors import InputError, check_frequency
-from ..experiment import io, plots
+from .. import io
+from ..experiment import plots
 from ..ocp.continuation import solve_with_continuation
 from ..ocp.indirect import Indirect
 from ..ocp.problem import tracking_problem

@@ -38,7 +38,7 @@ from ..ocp.continuation import solve_with_continuation, stage_configs
 from ..ocp.windows import solve_tracking
 from ..plant import Actuator
 from ..plant.actuator import sensor_noise
-from . import io
+from .. import io
 
 NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 

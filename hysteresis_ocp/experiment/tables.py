@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io, plots
+from .. import io
+from . import plots
 
 LABELS = {"pi": "PI", "open_loop": "open-loop optimal", "hybrid": "optimal + PI perturbation"}
 

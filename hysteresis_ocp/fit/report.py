@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..experiment import io
+from .. import io
 from ..figures import subplots
 from .estimate import FitResult, Problem
 

@@ -1,4 +1,5 @@
-"""Result files: output folders that never overwrite silently, CSV and JSON, input CSVs."""
+"""Result files: output folders that never overwrite silently; CSV, JSON and MAT files
+that other tools read; input CSVs. Used by the identification, the experiments and the CLI."""
 from __future__ import annotations
 
 import csv
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from .errors import InputError
 
 
 MARKER = ".hocp-results"
