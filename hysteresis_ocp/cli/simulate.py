@@ -8,6 +8,7 @@ import numpy as np
 from ..errors import InputError, check_frequency
 from .. import io
 from ..experiment import plots
+from ..experiment.facts import magnetization_peak_current
 from ..plant import Actuator
 from ..plant.protocol import prepare, run_drive
 from .common import add_config_options, add_output_options, check_positive, load_design_and_plant
@@ -68,7 +69,7 @@ def run(args) -> int:
         summary = {
             "plant": plant.name, "drive": label, "samples": int(u.size),
             "sample_rate_Hz": plant.rig.sample_rate_Hz,
-            "magnetization_peak_current_A": (float(np.max(prepared.magnetization["i"]))
+            "magnetization_peak_current_A": (magnetization_peak_current(act, prepared)
                                              if prepared.magnetization else None),
             "remnant_displacement_m": prepared.y_remnant,
             "displacement_peak_to_peak_m": float(np.ptp(sig["y"])),
