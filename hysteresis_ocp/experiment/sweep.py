@@ -261,8 +261,7 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         loop = _cached("plant" + _config_key(plant), lambda: ClosedLoop(Actuator(plant)))
         problem = _once(shared, "problem", lambda: tracking_problem(
             design, unit["frequency_Hz"], unit["amplitude_m"], unit["periods"],
-            actuator=_cached("design" + _config_key(design),
-                             lambda: Actuator(design, quantize=False))))
+            actuator=_cached("design" + _config_key(design), lambda: Actuator(design))))
         lead, r = problem.lead_in, problem.reference
         n = problem.N
         seed = [plant.rig.noise.seed, spec.noise_seed,
