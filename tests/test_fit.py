@@ -74,6 +74,17 @@ def test_jacobian_matches_central_differences(truth, clean):
         assert err < 1e-5
 
 
+def test_an_unsolved_flux_balance_is_refused_not_fitted(truth, clean, monkeypatch):
+    """Compiled, the fit's inner Newton cannot raise; with too few steps it leaves the
+    flux balance unsolved, which must stop the fit with a clear error, not feed it."""
+    import hysteresis_ocp.fit.model as fm
+    names = ["force.a1_N_per_A_m"]
+    Problem(truth, names, clean[:1]).start()              # solved with the default steps
+    monkeypatch.setattr(fm, "NEWTON_ITERATIONS", 0)
+    with pytest.raises(InputError, match="300Hz.csv: the start config's model is not finite"):
+        Problem(truth, names, clean[:1]).start()
+
+
 def test_noise_free_recovery_is_exact(truth, clean):
     """Data from the fit model itself at the true values: the fit returns them."""
     names = SMOOTH

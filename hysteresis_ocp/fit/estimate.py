@@ -169,7 +169,14 @@ class Problem:
     def start(self) -> np.ndarray:
         """q at the start config, with each offset the mean misfit of the displacement."""
         q = np.zeros(self.n_q)
-        for k, (r, (y, _)) in enumerate(zip(self.recs, self.evaluate(q, jacobian=False))):
+        outputs = self.evaluate(q, jacobian=False)
+        for r, (y, rV) in zip(self.recs, outputs):
+            used = [y[r.mask_y]] + ([rV[r.mask_V]] if r.mask_V is not None else [])
+            if not all(np.all(np.isfinite(a)) for a in used):
+                raise InputError(f"{r.rec.name}: the start config's model is not finite on this "
+                                 "recording (the coil's flux balance left unsolved, or a "
+                                 "parameter that makes the model singular)")
+        for k, (r, (y, _)) in enumerate(zip(self.recs, outputs)):
             q[self.n_p + k] = np.mean((r.rec.y - y)[r.mask_y]) / OFFSET_SCALE
         return q
 

@@ -39,6 +39,7 @@ from ..config.loader import ConfigError
 from ..config.schema import ActuatorConfig
 from ..hem.kernel import kernel_update, relaxed_fraction
 from ..plant import chain
+from ..plant.actuator import COIL_RESIDUAL_LIMIT
 from ..plant.coil import CoilModel
 from ..plant.material import build_hem, kernel_parameters
 from ..plant.structure import foh_discretize, magnetostrictive_force, structure_state_space
@@ -221,7 +222,9 @@ class FieldDrivenModel:
         """(x, M, H_start, v_mean, H_guess, c) -> H: the end-of-substep field that zeroes
         the coil's flux-balance residual (the plant's implicit coil step, here by
         NEWTON_ITERATIONS plain Newton steps from the interpolated guess, which is within
-        a few A/m; derivatives follow the iterations)."""
+        a few A/m; derivatives follow the iterations). NaN where the steps leave a
+        residual above the plant's limit (``COIL_RESIDUAL_LIMIT``, A/m): compiled, the
+        rootfinder cannot raise, and an unsolved field must not pass for a solved one."""
         n, h = self.n, self.h
         x, M, H0, v, Hg = (ca.MX.sym(k, n if k == "x" else 1) for k in ("x", "M", "H0", "v", "Hg"))
         c, H = ca.MX.sym("c", self.layout.size), ca.MX.sym("H")
@@ -232,7 +235,10 @@ class FieldDrivenModel:
         g = ca.Function("fit_flux_residual", [H, p], [r])
         rf = ca.rootfinder("fit_substep_root", "fast_newton", g,
                            {"max_iter": NEWTON_ITERATIONS, "abstol": 1e-9})
-        return ca.Function("fit_substep_field", [x, M, H0, v, Hg, c], [rf(Hg, p)])
+        H_root = rf(Hg, p)
+        solved = ca.fabs(g(H_root, p)) <= COIL_RESIDUAL_LIMIT
+        return ca.Function("fit_substep_field", [x, M, H0, v, Hg, c],
+                           [ca.if_else(solved, H_root, np.nan)])
 
     def _step_function(self, solve: bool) -> ca.Function:
         """(s, d, c) -> (s', out) for one rig sample; s = [x; M; z],
