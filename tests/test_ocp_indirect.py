@@ -113,9 +113,12 @@ def test_solve_indirect_writes_the_direct_outputs_and_history(tmp_path, quick_co
     hist = summary["iteration_history"]
     assert len(hist) == summary["iterations"] + 1 and hist[-1]["cost"] == pytest.approx(summary["cost"])
     assert hist[-1]["cost"] < hist[0]["cost"]
-    # converged on the field path; its voltage replayed is the route's verdict (exit 0 or 1)
+    # converged on the field path; its voltage (32) replayed through the amplifier's lag
+    # misses by a few percent at 1 kHz (test_ocp_tracking: the field route on the real
+    # amplifier), above ocp.acceptable_error_percent: the route's verdict is a failure
     assert summary["solver_success"] and summary["percent_rms_error_predicted"] < 0.1
-    assert proc.returncode == (0 if summary["success"] else 1), proc.stderr
+    assert summary["percent_rms_error_voltage_replayed"] > 1 and not summary["success"]
+    assert proc.returncode == 1 and "replayed on the design model" in proc.stderr
 
 
 def test_solve_indirect_refuses_the_voltage_route(tmp_path):

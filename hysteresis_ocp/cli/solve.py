@@ -141,10 +141,15 @@ def run(args) -> int:
               "are marked failed", file=sys.stderr)
         return 1
     if not r.reference_achieved:
-        print(f"hocp solve: {solver} converged, but the predicted error {r.delivered_percent_rms_error:.3g} % "
+        which = ("predicted error" if r.y_replay is None else
+                 "error of the voltage (32) replayed on the design model")
+        why = ("the reference is beyond what the actuator does within its bounds (stroke, "
+               "current, DAC range)" if r.y_replay is None else
+               "the field path is met, but (32) ignores the amplifier's lag; --input voltage "
+               "optimizes the voltage itself")
+        print(f"hocp solve: {solver} converged, but the {which} {r.delivered_percent_rms_error:.3g} % "
               f"is above ocp.acceptable_error_percent {cfg.ocp.acceptable_error_percent:g} %: "
-              "the reference is beyond what the actuator does within its bounds (stroke, "
-              f"current, DAC range); results in {folder.path} are marked failed", file=sys.stderr)
+              f"{why}; results in {folder.path} are marked failed", file=sys.stderr)
         return 1
     if not args.quiet:
         print(f"wrote {folder.path}/: control.csv, control.mat, summary.json, solve.png "
