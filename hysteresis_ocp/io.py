@@ -73,10 +73,22 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
             w.writerow(f"{v:.10g}" for v in row)
 
 
+def read_csv_rows(path: str | Path) -> list[list[str]]:
+    """The non-empty rows of a CSV file; an unreadable or non-text file is an InputError
+    naming it."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as fh:
+            return [r for r in csv.reader(fh) if r]
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    except (UnicodeDecodeError, csv.Error):
+        raise InputError(f"{path}: not a CSV text file") from None
+
+
 def read_table(path: str | Path) -> dict[str, np.ndarray]:
     """A CSV that hocp wrote (header row, numbers, NaN allowed) as named columns."""
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    rows = read_csv_rows(path)
     data = np.array([[float(v) for v in r] for r in rows[1:] if r], float).reshape(-1, len(rows[0]))
     return {name: data[:, j] for j, name in enumerate(rows[0])}
 
@@ -103,13 +115,7 @@ def _jsonable(o):
 def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int = 2) -> np.ndarray:
     """One column of a CSV of samples spaced dt apart (checked against a t_s column if any)."""
     path = Path(path)
-    try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
-    except (UnicodeDecodeError, csv.Error):
-        raise InputError(f"{path}: not a CSV text file") from None
+    rows = read_csv_rows(path)
     if not rows:
         raise InputError(f"{path}: empty file")
     header = [h.strip() for h in rows[0]]

@@ -16,13 +16,13 @@ protocol (as ``hocp simulate`` records it).
 """
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..io import read_csv_rows
 
 CURRENT = ("i_meas_A", "i_A")
 DISPLACEMENT = ("y_meas_m", "y_m")
@@ -62,13 +62,7 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
     """Read and check a recording; any problem is an InputError naming the file and
     the column."""
     path = Path(path)
-    try:
-        with open(path, newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r]
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
-    except (UnicodeDecodeError, csv.Error):
-        raise InputError(f"{path}: not a CSV text file") from None
+    rows = read_csv_rows(path)
     if not rows:
         raise InputError(f"{path}: empty file (needs columns {COLUMNS_HELP})")
     header = [h.strip() for h in rows[0]]
