@@ -30,7 +30,7 @@ from ..errors import InputError
 from ..plant.actuator import OUTPUTS, Actuator
 from ..plant.protocol import prepare
 from .closed_loop import ClosedLoop
-from .pi import PIGains, pi_frequency_response
+from .pi import PIGains, pi_frequency_response, pi_update
 
 
 @dataclass
@@ -159,13 +159,14 @@ def bandwidth(f: np.ndarray, T: np.ndarray) -> float:
 def closed_loop_stable(lin: DiscreteLinearization, gains: PIGains) -> bool:
     """Eigenvalues of the linearized loop (plant, integrator, measurement) inside |z| < 1."""
     A, B, Cs, Du, dt = lin.A, lin.B, lin.Cs, lin.Du, lin.dt
-    kp, ki = gains.K_P_V_per_m, gains.K_I_V_per_m_s
     n = A.shape[0]
-    # state [s; I; y]: u = -kp y + I (r = 0), I+ = I - ki dt y, y+ = Cs s + Du u
-    Acl = np.zeros((n + 2, n + 2))
-    Acl[:n, :n], Acl[:n, n], Acl[:n, n + 1] = A, B[:, 0], -kp * B[:, 0]
-    Acl[n, n], Acl[n, n + 1] = 1.0, -ki * dt
-    Acl[n + 1, :n], Acl[n + 1, n], Acl[n + 1, n + 1] = Cs[0], Du, -kp * Du
+
+    def step(w):             # state [s; I; y] at r = 0: the controller is pi_update's law
+        s, integral, y = w[:n], w[n], w[n + 1]
+        u, integral_next = pi_update(-y, integral, gains, dt)
+        return np.concatenate([A @ s + B[:, 0] * u, [integral_next], [Cs[0] @ s + Du * u]])
+
+    Acl = np.column_stack([step(e) for e in np.eye(n + 2)])    # the loop is linear
     return bool(np.max(np.abs(np.linalg.eigvals(Acl))) < 1)
 
 
