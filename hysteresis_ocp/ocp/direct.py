@@ -36,10 +36,9 @@ from .. import codegen
 from ..config.loader import ConfigError
 from ..plant.protocol import run_drive
 from ..metrics import percent_rms_error
-from .problem import TrackingProblem
+from .problem import FIELD_SCALE, TrackingProblem
 from .result import OCPResult
 
-FIELD_SCALE = 1e4        # A/m: scales fields and flux residuals for IPOPT
 
 
 class MultipleShooting:
@@ -167,7 +166,7 @@ class MultipleShooting:
         mask = ca.DM(p.tracked[1:].astype(float)).T       # no tracking over the lead-in
         e = (ca.mtimes(C_full, S) - ca.DM(r_full).T) * mask
         J = p.cost(e, U)
-        self.J_scale = 0.5 * p.Q * p.dt * N * max(np.max(np.abs(p.reference)), 1e-9) ** 2 or 1.0
+        self.J_scale = p.cost_scale
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
         if p.current_rms is not None:
@@ -319,7 +318,7 @@ class MultipleShooting:
         y = np.concatenate([[y0], Y.ravel()]) - p.y_offset
         error = percent_rms_error(y[p.tracked], p.reference)
         u = U.ravel()
-        replay = self._replay(u) if self.field_route else {}
+        replay = p.replay(u) if self.field_route else {}
         judged = replay.get("replay_percent_rms_error", error)
         hessian = " then ".join(dict.fromkeys(ph["hessian"] for ph in phases))
         return OCPResult(
@@ -335,14 +334,6 @@ class MultipleShooting:
             **replay,
             warm={"x": np.array(sol["x"]).ravel(), "lam_x": np.array(sol["lam_x"]).ravel(),
                   "lam_g": np.array(sol["lam_g"]).ravel()})
-
-    def _replay(self, u) -> dict:
-        """The reconstructed voltage driving the design model with its coil and
-        amplifier: what the paper's route delivers."""
-        p, act = self.problem, self.act
-        sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
-        y = (p.C_out @ sim.states[act.layout.z]).ravel() - p.y_offset
-        return {"y_replay": y, "replay_percent_rms_error": percent_rms_error(y[p.tracked], p.reference)}
 
 
 def _converged(stats: dict) -> bool:

@@ -37,10 +37,9 @@ import numpy as np
 from ..errors import InputError
 from ..metrics import percent_rms_error
 from .direct import _harmonic
-from .problem import TrackingProblem
+from .problem import FIELD_SCALE, TrackingProblem
 from .result import OCPResult
 
-FIELD_SCALE = 1e4        # A/m: the optimizer's variable is H / FIELD_SCALE
 ADJOINTS = ("consistent", "paper")
 
 
@@ -76,8 +75,7 @@ class Indirect:
         self._backward = {a: self._adjoint_function(a).mapaccum(f"indirect_backward_{a}",
                                                                 problem.N)
                           for a in ADJOINTS}
-        self.J_scale = (0.5 * problem.Q * problem.dt * problem.N
-                        * max(np.max(np.abs(problem.reference)), 1e-9) ** 2) or 1.0
+        self.J_scale = problem.cost_scale
         self.build_s = time.perf_counter() - t0
 
     # --- model -----------------------------------------------------------------------
@@ -226,7 +224,7 @@ class Indirect:
         violated = self._violated_bounds(u, i)
         if violated:
             status += "; violates " + ", ".join(violated) + " (not bounds of this method)"
-        replay = self._replay(u)
+        replay = p.replay(u)
         judged = replay["replay_percent_rms_error"]
         return OCPResult(
             t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
@@ -250,14 +248,6 @@ class Indirect:
             out.append(f"the rms current bound ({rms:.3g} A > "
                        f"{p.current_rms:g} A)")
         return out
-
-    def _replay(self, u) -> dict:
-        """The reconstructed voltage on the design model with its coil and amplifier."""
-        p, act = self.problem, self.act
-        sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
-        y = (p.C_out @ sim.states[act.layout.z]).ravel() - p.y_offset
-        return {"y_replay": y,
-                "replay_percent_rms_error": percent_rms_error(y[p.tracked], p.reference)}
 
 
 def _projected_norm(z, g, lo, hi) -> float:

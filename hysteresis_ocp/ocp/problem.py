@@ -10,7 +10,10 @@ import numpy as np
 from ..config.schema import ActuatorConfig
 from ..errors import InputError, check_frequency
 from ..plant import Actuator
+from ..metrics import percent_rms_error
 from ..plant.protocol import PreparedRig, prepare
+
+FIELD_SCALE = 1e4        # A/m: the solvers' unit of field (and of flux residuals)
 
 
 @dataclass
@@ -97,6 +100,23 @@ class TrackingProblem:
         """Mean square of the coil current over the drive's samples 1..N (A^2): what the
         rms bound keeps within current_rms^2. For CasADi or numpy rows of N values."""
         return ca.sumsqr(i) / self.N
+
+    @property
+    def cost_scale(self) -> float:
+        """The cost of an error as large as the reference over the horizon: the solvers
+        divide J by it so that their objective is of order one."""
+        return (0.5 * self.Q * self.dt * self.N
+                * max(float(np.max(np.abs(self.reference))), 1e-9) ** 2) or 1.0
+
+    def replay(self, u) -> dict:
+        """DAC inputs u (V, N values) driving the design model with its coil and
+        amplifier: the displacement (m) and its percent RMS error (35). On the field
+        route, what the voltage (32) reconstructed from the optimal field delivers."""
+        act = self.actuator
+        sim = act.simulate(u, s0=self.prepared.state, keep_states=True)
+        y = (self.C_out @ sim.states[act.layout.z]).ravel() - self.y_offset
+        return {"y_replay": y,
+                "replay_percent_rms_error": percent_rms_error(y[self.tracked], self.reference)}
 
     def keeps_rms_current(self, i, rtol: float) -> bool:
         """Whether currents i at samples 0..N keep the rms bound to ``rtol`` (no bound:
