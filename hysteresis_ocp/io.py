@@ -15,14 +15,49 @@ from .errors import InputError
 
 
 MARKER = ".hocp-results"
+_MARKER_HEAD = "written by hocp"
+
+
+def mark(folder: Path, names) -> None:
+    """Record in the folder's marker file that hocp wrote the entries ``names`` there
+    (the marker is created if missing). Only recorded entries are ever replaced."""
+    f = Path(folder) / MARKER
+    listed = _listed(folder) or set()
+    f.write_text("\n".join([_MARKER_HEAD, *sorted(listed | set(names))]) + "\n")
+
+
+def _listed(folder: Path) -> set[str] | None:
+    """The entries the marker lists; None for a marker of an earlier hocp, which listed
+    nothing (its folders are treated as hocp's, as they were then)."""
+    try:
+        lines = (Path(folder) / MARKER).read_text().splitlines()[1:]
+    except OSError:
+        return set()
+    return set(lines) if lines else None
+
+
+def foreign_entries(folder: Path) -> list[str]:
+    """Entries of a folder that hocp did not write there (per its marker), sorted."""
+    listed = _listed(folder)
+    if listed is None:
+        return []
+    return sorted(e.name for e in Path(folder).iterdir() if e.name != MARKER and e.name not in listed)
+
+
+def refuse_foreign(path: Path) -> None:
+    foreign = foreign_entries(path)
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        raise InputError(f"--out {path}: holds files hocp did not write ({shown}); they are "
+                         "never replaced, even with --force: move them or choose another --out")
 
 
 class ResultFolder:
     """An output folder that never loses or silently overwrites anything.
 
     Created before the work starts, it refuses a non-empty folder unless ``force``, and
-    even with ``force`` replaces only a folder that hocp wrote (it holds the marker file
-    ``.hocp-results``). The files are written into a temporary sibling inside
+    even with ``force`` replaces only a folder that hocp wrote and that holds nothing else
+    (the marker file ``.hocp-results`` lists what hocp wrote there). The files are written into a temporary sibling inside
     ``with folder as d:``; on success the old folder is moved aside, the new one moved in,
     and only then the old one deleted, so a failed run leaves the old results."""
 
@@ -35,12 +70,13 @@ class ResultFolder:
             raise InputError(f"--out {self.path}: is the working folder or one above it; "
                              "name a folder for the results")
         if self.path.exists() and any(self.path.iterdir()):
+            if not (self.path / MARKER).exists():
+                raise InputError(f"--out {self.path}: folder holds files hocp did not write; "
+                                 "it is never replaced, even with --force: choose another --out")
             if not force:
                 raise InputError(f"--out {self.path}: folder already holds results; "
                                  "choose another --out or pass --force to replace them")
-            if not (self.path / MARKER).exists():
-                raise InputError(f"--out {self.path}: folder holds files hocp did not write; "
-                                 "it is not replaced even with --force")
+            refuse_foreign(self.path)
         self._tmp: Path | None = None
 
     def __enter__(self) -> Path:
@@ -57,6 +93,7 @@ class ResultFolder:
         if self.path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old.", dir=self.path.parent))
             os.replace(self.path, old / "previous")
+        mark(self._tmp, [e.name for e in self._tmp.iterdir() if e.name != MARKER])
         os.replace(self._tmp, self.path)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)

@@ -189,6 +189,20 @@ def test_force_never_replaces_a_folder_hocp_did_not_write(quick_config, tmp_path
     assert (precious / "notes.txt").read_text() == "keep me"
 
 
+def test_force_keeps_what_a_user_added_to_a_results_folder(quick_config, tmp_path):
+    out = tmp_path / "sim"
+    args = ("simulate", "--plant", str(quick_config), "--freq", "500", "--periods", "1",
+            "--out", str(out), "--quiet")
+    assert hocp(*args).returncode == 0
+    assert hocp(*args, "--force").returncode == 0           # only hocp's files: replaced
+    (out / "notes.txt").write_text("keep me")
+    (out / "analysis").mkdir()
+    before = (out / "simulate.csv").read_bytes()
+    assert_clean_error(hocp(*args, "--force"), "analysis, notes.txt", "never replaced")
+    assert (out / "notes.txt").read_text() == "keep me" and (out / "analysis").is_dir()
+    assert (out / "simulate.csv").read_bytes() == before
+
+
 @pytest.mark.parametrize("args, fragments", [
     (["--freq", "100", "--periods", "inf"], ["--periods inf", "finite"]),
     (["--freq", "4000", "--periods", "0.1"], ["--periods 0.1", "shorter than one"]),

@@ -117,6 +117,11 @@ def test_a_folder_of_another_experiment_is_not_touched_without_force(tmp_path):
     two = experiment(tmp_path, cases="[{frequency_Hz: 700}]")          # edited file
     assert_clean_error(hocp("run", str(two), "--out", str(out)), "different experiment", "--force")
     assert (out / "tiny.csv").read_bytes() == before
+    (out / "notes.txt").write_text("mine")                    # a user's file: never discarded
+    assert_clean_error(hocp("run", str(two), "--out", str(out), "--force"), "notes.txt",
+                       "never replaced")
+    assert (out / "tiny.csv").read_bytes() == before and (out / "notes.txt").exists()
+    (out / "notes.txt").unlink()
     assert hocp("run", str(two), "--out", str(out), "--quiet", "--force").returncode == 0
     assert [r["run"] for r in table(out)] == ["700Hz"] * 3
 

@@ -91,7 +91,7 @@ def run(args) -> int:
             # keep what finished (each case's unit.json); the next start resumes
             interrupted = "interrupted" if isinstance(exc, KeyboardInterrupt) else "a worker died"
             pool.shutdown(wait=False, cancel_futures=True)
-            for proc in list(getattr(pool, "_processes", {}).values()):
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
                 proc.terminate()
         finally:
             bar.close()
@@ -100,6 +100,7 @@ def run(args) -> int:
     table = tables.rows(records, exp.spec)
     tables.write_tables(folder, exp.spec.name, table, exp.spec, records)
     figs = tables.figures(folder, runs, records, exp.spec)
+    io.mark(folder, [f"{exp.spec.name}.csv", f"{exp.spec.name}.md", "summary.json", *figs])
     failed = [r for r in records if r["status"] != "done"]
     io.write_json(folder / "summary.json", {
         "experiment": exp.spec.name, "cases": len(records), "finished": len(records) - len(failed),
@@ -159,8 +160,9 @@ def _claim(folder: Path, exp: Experiment, force: bool) -> None:
                              "earlier version of this file); pass --force to discard them or "
                              "choose another --out")
         if force:
+            io.refuse_foreign(folder)
             shutil.rmtree(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / io.MARKER).write_text("written by hocp\n")
+    io.mark(folder, ["experiment.json", "runs"])
     io.write_json(manifest, {"digest": exp.digest, "source": str(exp.source),
                              "spec": exp.spec.model_dump()})
