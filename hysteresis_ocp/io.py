@@ -131,7 +131,21 @@ def read_table(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def write_json(path: Path, obj) -> None:
-    path.write_text(json.dumps(obj, indent=2, default=_jsonable) + "\n")
+    """Strict JSON: numpy values as numbers and lists, NaN and infinities as null (which
+    is what they mean in hocp's summaries: not defined, or not reached)."""
+    path.write_text(json.dumps(_finite(obj), indent=2, default=_jsonable, allow_nan=False) + "\n")
+
+
+def _finite(o):
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _finite(o.tolist())
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    return o
 
 
 def write_mat(path: Path, arrays: dict) -> None:

@@ -31,6 +31,13 @@ def test_unknown_key_is_named():
     assert bad(coil={"resistence_ohm": 3.7}) == "c.yaml: coil.resistence_ohm: unknown key"
 
 
+def test_a_misspelt_key_is_named_before_the_key_it_misses():
+    data = config_data()
+    data["coil"]["resistence_ohm"] = data["coil"].pop("resistance_ohm")
+    with pytest.raises(ConfigError, match=r"^c\.yaml: coil\.resistence_ohm: unknown key \(\+1 more\)$"):
+        validate_config(data, "c.yaml")
+
+
 def test_missing_key_is_named():
     data = config_data()
     del data["structure"]["lumped"]["mass_kg"]
@@ -56,6 +63,8 @@ def test_wrong_type_is_named():
     ({"coil": {"bias_field_A_per_m": float("nan")}}, "coil.bias_field_A_per_m", "finite number"),
     ({"force": {"a1_N_per_A_m": float("inf")}}, "force.a1_N_per_A_m", "finite number"),
     ({"material": {"tau_s": float("inf")}}, "material.tau_s", "finite number"),
+    ({"rig": {"noise": {"seed": -3}}}, "rig.noise.seed", "greater than or equal to 0"),
+    ({"ocp": {"weights": {"Q_per_m2_s": 0.0}}}, "ocp.weights.Q_per_m2_s", "greater than 0"),
 ])
 def test_non_physical_values_name_key_and_range(sections, where, allowed):
     msg = bad(**sections)

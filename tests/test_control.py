@@ -230,7 +230,7 @@ def quick_plant(quick_config):
 @pytest.mark.parametrize("cmd, args, fragments", [
     ("track", ["--freq", "6000"], ["--freq 6000", "Nyquist"]),
     ("track", ["--freq", "100", "--controller", "hybrid"], ["--controller hybrid", "--feedforward"]),
-    ("track", ["--freq", "100", "--kp", "-1"], ["--kp -1", ">= 0"]),
+    ("track", ["--freq", "100", "--kp", "-1"], ["--kp -1", "> 0"]),
     ("track", ["--freq", "100", "--controller", "lqr"], ["--controller", "invalid choice"]),
     ("pi-design", ["--gain-margin", "0.5"], ["--gain-margin 0.5", "> 1"]),
     ("pi-design", ["--excitation", "5"], ["--excitation 5", "DAC range"]),

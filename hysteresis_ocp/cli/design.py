@@ -41,8 +41,9 @@ def _gains(args, design) -> PIGains:
     pi = design.control.pi
     kp = pi.K_P_V_per_ppm if args.kp is None else args.kp
     ti = pi.integral_time_s if args.integral_time is None else args.integral_time
-    if not (kp >= 0 and math.isfinite(kp)):
-        raise InputError(f"--kp {kp:g}: must be >= 0 and finite")
+    if not (kp > 0 and math.isfinite(kp)):
+        raise InputError(f"--kp {kp:g}: must be > 0 and finite (without feedback: "
+                         "--controller open-loop)")
     check_positive(ti, "--integral-time")
     return PIGains.from_ppm(kp, ti, design.geometry.length_m)
 
@@ -233,7 +234,8 @@ def run_track(args) -> int:
             "t_s": res.t, "r_m": s["r"], "y_meas_m": s["y_meas"], "y_m": s["y"], "e_m": s["e"],
             "u_V": s["u"], "u_ff_V": s["u_ff"], "V_dac_V": s["V_dac"], "i_A": s["i"]})
         io.write_json(out / "summary.json", summary)
-        plots.tracking(out / "track.png", res, f"{plant.name}: {controller}, {args.freq:g} Hz")
+        plots.tracking(out / "track.png", res, f"{plant.name}: {controller}, {args.freq:g} Hz",
+                       start=lead)
     if not args.quiet:
         print(f"wrote {folder.path}/: track.csv, summary.json, track.png (error "
               f"{summary['percent_rms_error_measured']:.3g} % measured, "

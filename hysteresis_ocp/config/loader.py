@@ -55,8 +55,11 @@ def read_yaml(path: str | Path) -> Any:
 
 
 def format_validation_error(source: str, err: ValidationError) -> str:
-    """The first error of a pydantic validation as one line: file: key.path: what is wrong."""
-    e = err.errors()[0]
+    """The first error of a pydantic validation as one line: file: key.path: what is wrong.
+    An unknown key comes first: a misspelt key is also a missing one, and the misspelling
+    is the cause."""
+    errors = err.errors()
+    e = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
     loc = ".".join(str(p) for p in e["loc"] if not _is_union_tag(p))
     kind, msg = e["type"], e["msg"]
     if kind == "extra_forbidden":

@@ -163,7 +163,7 @@ class Probe(Section):
 class Noise(Section):
     displacement_V_rms: NonNeg = Field(0.0, description="at the ADC input, V rms")
     current_V_rms: NonNeg = Field(0.0, description="at the ADC input, V rms")
-    seed: int = 0
+    seed: int = Field(0, ge=0, description="seed of the noise generator")
 
 
 class Rig(Section):
@@ -202,7 +202,7 @@ class Numerics(Section):
 class Weights(Section):
     """Cost (27)-(28), discretized: J = 1/2 sum_k dt (Q e_k^2 + R u_k^2) + 1/2 P e_N^2."""
 
-    Q_per_m2_s: NonNeg = Field(1e12, description="tracking weight, 1/(m^2 s)")
+    Q_per_m2_s: Pos = Field(1e12, description="tracking weight, 1/(m^2 s); > 0: with none, nothing is tracked")
     R_per_V2_s: NonNeg = Field(1e-6, description="input weight, 1/(V^2 s) (DAC volts)")
     P_per_m2: NonNeg = Field(0.0, description="terminal weight, 1/m^2")
     Rd_per_V2_s: NonNeg = Field(0.0, description="weight on the DAC input's change "
@@ -277,7 +277,7 @@ class PI(Section):
     """PI law (26), D(s) = K_P + K_I / s, on the measured displacement in ppm of the rod
     length (1 ppm of the 0.1 m rod = 0.1 um). Defaults: the paper's gains (Section 4.1)."""
 
-    K_P_V_per_ppm: NonNeg = Field(2e-2, description="proportional gain, DAC volts per ppm")
+    K_P_V_per_ppm: Pos = Field(2e-2, description="proportional gain, DAC volts per ppm")
     integral_time_s: Pos = Field(30.0, description="K_P / K_I, s (the paper's 30 s)")
 
 

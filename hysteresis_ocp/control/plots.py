@@ -91,8 +91,9 @@ def closed_loop_response(path: Path, f, fs, loops: dict, title: str) -> None:
     _save(fig, path)
 
 
-def tracking(path: Path, res, title: str) -> None:
-    """Reference and measured displacement, tracking error, DAC voltage."""
+def tracking(path: Path, res, title: str, start: int = 0) -> None:
+    """Reference and measured displacement, tracking error, DAC voltage; the title's
+    error over samples start.. (after a lead-in), as the summary reports it."""
     t = res.t * 1e3
     fig, ax = subplots(3, 1, figsize=(9, 7), sharex=True)
     ax[0].plot(t, res["r"] * 1e6, "k--", lw=1, label="reference")
@@ -108,5 +109,5 @@ def tracking(path: Path, res, title: str) -> None:
     ax[2].set(ylabel="voltage (V)", xlabel="time (ms)")
     for a in ax:
         a.grid(alpha=0.3)
-    fig.suptitle(f"{title}: {res.percent_rms_error():.3g} % RMS error")
+    fig.suptitle(f"{title}: {res.percent_rms_error(start=start):.3g} % RMS error")
     _save(fig, path)

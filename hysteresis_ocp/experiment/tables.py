@@ -14,6 +14,11 @@ from . import plots
 LABELS = {"pi": "PI", "open_loop": "open-loop optimal", "hybrid": "optimal + PI perturbation"}
 
 
+def _number(v) -> float:
+    """A number from a record: null (written for NaN, see io.write_json) is NaN."""
+    return float("nan") if v is None else float(v)
+
+
 def rows(records: list[dict], spec) -> list[dict]:
     """One row per unit and controller (failed runs included, with their reason)."""
     out = []
@@ -25,8 +30,8 @@ def rows(records: list[dict], spec) -> list[dict]:
                 "run": rec["id"], "frequency_Hz": rec["frequency_Hz"], "periods": rec["periods"],
                 "amplitude_m": rec["amplitude_m"], **{k: v for k, v in rec["values"].items()},
                 "controller": ctl, "status": run["status"],
-                "percent_rms_error": run.get("percent_rms_error", float("nan")),
-                "percent_rms_error_true": run.get("percent_rms_error_true", float("nan")),
+                "percent_rms_error": _number(run.get("percent_rms_error")),
+                "percent_rms_error_true": _number(run.get("percent_rms_error_true")),
                 "paper_percent": float("nan") if paper is None else paper,
                 "reason": run.get("reason", "")})
     return out
@@ -65,7 +70,8 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
                   "| run | status | iterations | build s | solve s | predicted error % |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {i} | {o['status']} | {o['iterations']} | {o['build_s']:.1f} | "
-                  f"{o['solve_s']:.1f} | {o['percent_rms_error_predicted']:.2g} |" for i, o in ocp]
+                  f"{o['solve_s']:.1f} | {_number(o.get('percent_rms_error_predicted')):.2g} |"
+                  for i, o in ocp]
     (folder / f"{name}.md").write_text("\n".join(lines) + "\n")
 
 
