@@ -83,6 +83,7 @@ def test_an_unexpected_failure_is_one_line_with_its_own_exit_code(monkeypatch, c
     ("t_s,volts\n0,0.1\n0.0001,0.2\n", "no column 'V_dac_V'"),
     ("t_s,V_dac_V\n0,0.1\n", "at least 2 samples"),
     ("t_s,V_dac_V\n0,x\n0.0001,0.2\n", "non-numeric"),
+    ("t_s,V_dac_V\n0,0.1\n0.0001,-11\n0.0002,0.1\n", "-11 V at row 3, beyond the DAC range +-10 V"),
 ])
 def test_bad_input_csv(tmp_path, content, fragment):
     f = tmp_path / "u.csv"
@@ -143,6 +144,7 @@ def test_failed_forced_run_keeps_the_old_results(quick_config, tmp_path):
     (["--freq", "1000", "--periods", "0"], ["--periods 0", "> 0"]),
     (["--freq", "1000", "--input", "pressure"], ["--input", "invalid choice"]),
     (["--freq", "1000", "--config", "nope.yaml"], ["nope.yaml", "no such config"]),
+    (["--freq", "1"], ["42505 samples", "at most 2000", "--window"]),   # was out of memory
 ])
 def test_solve_bad_arguments(args, fragments, tmp_path):
     assert_clean_error(hocp("solve", *args, "--out", str(tmp_path / "o")), *fragments)

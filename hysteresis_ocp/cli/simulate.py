@@ -41,6 +41,11 @@ def run(args) -> int:
     dt = 1.0 / plant.rig.sample_rate_Hz
     if args.input is not None:
         u = io.read_signal_csv(args.input, "V_dac_V", dt)
+        full = plant.rig.dac.range_V
+        if np.max(np.abs(u)) > full:
+            k = int(np.argmax(np.abs(u)))
+            raise InputError(f"{args.input}: V_dac_V is {u[k]:g} V at row {k + 2}, beyond the "
+                             f"DAC range +-{full:g} V (rig.dac.range_V), which would clip it")
         label, default_out = Path(args.input).name, f"results/simulate-{Path(args.input).stem}"
     else:
         check_frequency(args.freq, plant.rig.sample_rate_Hz)

@@ -34,11 +34,17 @@ import numpy as np
 
 from .. import codegen
 from ..config.loader import ConfigError
+from ..errors import InputError
 from ..plant.protocol import run_drive
 from ..metrics import percent_rms_error
 from .problem import FIELD_SCALE, TrackingProblem
 from .result import OCPResult
 
+
+
+# 405 samples take 41 s and 7e6 doubles of factor (docs/ocp.md, "Speed"); 42 500 ran out
+# of memory. Longer horizons go in windows.
+MAX_NLP_SAMPLES = 2000
 
 
 class MultipleShooting:
@@ -48,6 +54,11 @@ class MultipleShooting:
         """``scale_like``: a previous transcription of a problem of the same shape whose
         variable scaling is reused, so that its results warm-start this one unchanged
         (continuation in a parameter, neighbouring frequencies of a sweep)."""
+        if problem.N > MAX_NLP_SAMPLES:
+            raise InputError(
+                f"--periods: the horizon has {problem.N} samples, one NLP at most "
+                f"{MAX_NLP_SAMPLES} (its factorization's memory and time grow with it): "
+                "shorten it, or solve in windows (--window SAMPLES, ocp.window_samples)")
         self.problem = problem
         self._scale_like = scale_like
         t0 = time.perf_counter()
