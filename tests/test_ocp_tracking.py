@@ -97,6 +97,13 @@ def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(t
     summary = json.loads((out / "summary.json").read_text())
     assert summary["success"] is False and summary["reference_achieved"] is False
     assert summary["percent_rms_error_predicted"] > 1.0
+    # what stops it is reported; checked against the written control
+    rows = np.genfromtxt(out / "control.csv", delimiter=",", names=True)
+    reached = {"DAC range": np.nanmax(np.abs(rows["V_dac_V"])) >= 10 * (1 - 1e-3),
+               "current peak": np.max(np.abs(rows["i_A"])) >= 3.4 * np.sqrt(2) * (1 - 1e-3)}
+    assert any(reached.values())
+    assert [b for b in summary["bounds_reached"] if b in reached] == [b for b in reached if reached[b]]
+    assert summary["rms_i_A"] == pytest.approx(np.sqrt(np.mean(rows["i_A"][1:] ** 2)), rel=1e-6)
     before = (out / "control.csv").read_bytes()
     again = hocp(*args, "--amplitude", "10")                 # no --force: refused
     assert again.returncode == 2 and "--force" in again.stderr

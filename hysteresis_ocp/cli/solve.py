@@ -123,6 +123,8 @@ def run(args) -> int:
             "build_s": r.build_s, "solve_s": r.solve_s,
             "total_s": time.perf_counter() - t_start,
             "max_abs_V_dac_V": float(np.max(np.abs(r.u))), "max_abs_i_A": float(np.max(np.abs(r.i))),
+            "rms_i_A": float(problem.mean_square_current(r.i[1:])) ** 0.5,
+            "bounds_reached": problem.bounds_reached(r.u, r.i),
             "continuation": [{"width_A_per_m": w, "status": s.status, "iterations": s.iterations,
                               "solve_s": s.solve_s, "percent_rms_error_predicted": s.percent_rms_error}
                              for w, s in stages],

@@ -101,6 +101,19 @@ class TrackingProblem:
         rms bound keeps within current_rms^2. For CasADi or numpy rows of N values."""
         return ca.sumsqr(i) / self.N
 
+    def bounds_reached(self, u, i, rtol: float = 1e-3) -> list[str]:
+        """Which bounds inputs u (V, N values) and currents i (A, samples 0..N) reach, to
+        ``rtol`` of the bound: "DAC range", "current peak", "rms current"."""
+        out = []
+        if np.max(np.abs(u)) >= self.u_max * (1 - rtol):
+            out.append("DAC range")
+        if np.max(np.abs(i)) >= self.current_peak * (1 - rtol):
+            out.append("current peak")
+        if self.current_rms is not None and (
+                float(self.mean_square_current(i[1:])) >= (self.current_rms * (1 - rtol)) ** 2):
+            out.append("rms current")
+        return out
+
     @property
     def cost_scale(self) -> float:
         """The cost of an error as large as the reference over the horizon: the solvers
