@@ -273,6 +273,16 @@ def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_pat
     s = json.loads((out / "summary.json").read_text())
     assert s["lead_in_samples"] == 5
     assert s["percent_rms_error_true"] < 0.5       # the design model itself, DAC quantized
+    again = hocp("track", "--freq", "500", "--amplitude", "10", "--periods", "1", "--controller",
+                 "open-loop", "--feedforward", str(sol / "control.csv"), "--plant", str(quick_plant),
+                 "--config", str(quick_plant), "--out", str(tmp_path / "ol1"))
+    assert again.returncode == 0, again.stderr      # --periods counts from t = 0, not the lead-in
+    for other in (["--freq", "250", "--periods", "0.5"], ["--freq", "500", "--amplitude", "20"]):
+        args = {"--amplitude": "10", **dict(zip(other[::2], other[1::2]))}
+        assert_clean_error(hocp("track", *[x for kv in args.items() for x in kv],
+                                "--controller", "hybrid", "--feedforward", str(sol / "control.csv"),
+                                "--plant", str(quick_plant), "--config", str(quick_plant),
+                                "--out", str(tmp_path / "other")), "solved for another reference")
 
 
 def test_the_protocol_read_from_the_cache_gives_the_same_runs(tmp_path, monkeypatch):

@@ -174,7 +174,10 @@ def add_track_parser(sub) -> None:
     p.add_argument("--periods", type=float, default=None,
                    help="horizon in reference periods (default 4.25; with --feedforward "
                         "its length)")
-    p.add_argument("--controller", choices=("pi", "open-loop", "hybrid"), default="pi")
+    p.add_argument("--controller", choices=("pi", "open-loop", "hybrid", "open_loop"), default="pi",
+                   help="pi: feedback (26) alone; open-loop: the --feedforward voltage alone; "
+                        "hybrid: feedforward plus PI perturbation feedback (33)-(34) "
+                        "(open_loop, as experiment files spell it, works too)")
     p.add_argument("--feedforward", metavar="CSV", default=None,
                    help="optimal open-loop DAC voltage (V_dac_V column) for open-loop/hybrid")
     _gain_options(p)
@@ -198,14 +201,23 @@ def run_track(args) -> int:
     if args.feedforward is not None:
         u_ff = io.read_signal_csv(args.feedforward, "V_dac_V", dt)
         n = u_ff.size
-        if args.periods is not None and round(args.periods / args.freq / dt) != n:
-            raise InputError(f"--periods {args.periods:g}: {round(args.periods / args.freq / dt)} "
-                             f"samples, but --feedforward has {n}")
         # hocp solve's files start with a lead-in (rows at t < 0): the reference starts
         # at t = 0; before it the rod rests (PI) or follows the predicted path (hybrid)
         table = io.read_table(args.feedforward)
         t = table["t_s"][:n + 1] if "t_s" in table else dt * np.arange(n + 1)
+        n_lead = int(np.sum(t < -1e-12))
+        if args.periods is not None and round(args.periods / args.freq / dt) != n - n_lead:
+            raise InputError(f"--periods {args.periods:g}: {round(args.periods / args.freq / dt)} "
+                             f"samples, but --feedforward has {n - n_lead} after its lead-in")
         r = np.where(t >= -1e-12, args.amplitude * 1e-6 * np.sin(2 * np.pi * args.freq * t), 0.0)
+        solved_for = table.get("r_m")
+        if solved_for is not None:         # hocp solve's file: it says what it was solved for
+            both = np.isfinite(solved_for[:n + 1]) & (t >= -1e-12)
+            gap = np.max(np.abs(solved_for[:n + 1][both] - r[both]), initial=0.0)
+            if gap > 1e-3 * args.amplitude * 1e-6:
+                raise InputError(f"--feedforward {args.feedforward}: solved for another reference "
+                                 f"(its r_m differs from the --freq {args.freq:g} Hz, --amplitude "
+                                 f"{args.amplitude:g} um sine by up to {gap * 1e6:.3g} um)")
         pred = table.get("y_pred_m")
         if controller == "hybrid" and pred is not None:
             r = np.where(t >= -1e-12, r, pred[:n + 1])

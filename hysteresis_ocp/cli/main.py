@@ -7,6 +7,7 @@ import argparse
 import os
 import sys
 
+from .. import __version__
 from ..errors import USER_ERRORS
 from . import design, fit, run, simulate, solve
 
@@ -19,6 +20,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hocp", description="Model-based control of hysteretic smart-material "
                 "actuators: simulate the virtual rig, compute optimal open-loop inputs.")
+    p.add_argument("--version", action="version", version=f"hocp {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     solve.add_parser(sub)
     simulate.add_parser(sub)

@@ -132,6 +132,11 @@ class ClosedLoop:
         if uff.size != n:
             raise InputError(f"u_ff: {uff.size} samples for a reference of {r.size} "
                              f"(needs one fewer: {n})")
+        for name, a in (("reference", r), ("u_ff", uff)):
+            if not np.all(np.isfinite(a)):
+                raise InputError(f"{name}: not finite at sample {int(np.argmin(np.isfinite(a)))} "
+                                 "(OCPResult.reference is NaN over the lead-in: pass the "
+                                 "reference from t = 0 with the lead-in's own samples before it)")
         if gains is None:
             gains = PIGains.from_config(self.act.cfg)
         if controller == "open_loop":
