@@ -125,27 +125,41 @@ class MultipleShooting:
 
     # --- NLP -------------------------------------------------------------------------
     def _stage_expression(self):
-        """(sp, v, sc, c): the stage constraints c(sp, v; sc) in scaled variables, SX,
-        with the state scaling sc a parameter, so that they (and their derivatives) depend
-        on the model only and are shared by every problem on it; built once."""
+        """(s, v, c): the stage constraints c(s, v) in the model's own units, SX: the
+        continuity defect of the next state and the substeps' residuals. No scaling is in
+        them, so that they (and their derivatives) depend on the model only, are shared by
+        every problem on it, and keep the model's constants folded; built once."""
         if hasattr(self, "_stage"):
             return self._stage
-        ns, m = self.ns, self.m
-        sp, v, sc = ca.SX.sym("sp", ns), ca.SX.sym("v", self.nv), ca.SX.sym("sc", ns)
-        Ms = sc[self.act.layout.M]
-        s_next, res = self.step(sp * sc, v[0], v[1:1 + m] * FIELD_SCALE, v[1 + m:1 + 2 * m] * Ms)
-        res_scale = ca.vertcat(*[{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds])
-        self._stage = sp, v, sc, ca.vertcat((v[1 + 2 * m:] * sc - s_next) / sc, res / res_scale)
+        m = self.m
+        s, v = ca.SX.sym("s", self.ns), ca.SX.sym("v", self.nv)
+        s_next, res = self.step(s, v[0], v[1:1 + m], v[1 + m:1 + 2 * m])
+        self._stage = s, v, ca.vertcat(v[1 + 2 * m:] - s_next, res)
         return self._stage
 
     def _stage_functions(self):
-        """The stage constraints and their Jacobian in z = (sp, v), SX Functions of
-        (sp, v, sc); the Jacobian takes a second to build and comes from the cache."""
-        sp, v, sc, c = self._stage_expression()
-        stage = ca.Function("stage", [sp, v, sc], [c])
+        """The stage constraints and their Jacobian in z = (s, v), SX Functions of (s, v);
+        the Jacobian takes a second to build and comes from the cache."""
+        s, v, c = self._stage_expression()
+        stage = ca.Function("stage", [s, v], [c])
         jac = codegen.derived("stage_jac", stage, lambda: ca.Function(
-            "stage_jac", [sp, v, sc], [ca.jacobian(c, ca.vertcat(sp, v))]))
+            "stage_jac", [s, v], [ca.jacobian(c, ca.vertcat(s, v))]))
         return stage, jac
+
+    def _scales(self):
+        """(column scale of s, of v, row scale of c): IPOPT's variables are z / scale, its
+        constraints c * row scale, so that all are of order one."""
+        m, Ms = self.m, self.s_scale[self.act.layout.M]
+        v_scale = np.concatenate([[1.0], np.full(m, FIELD_SCALE), np.full(m, Ms), self.s_scale])
+        res_scale = [{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds]
+        return self.s_scale, v_scale, 1.0 / np.concatenate([self.s_scale, res_scale])
+
+    @staticmethod
+    def _scaled_like(sparsity: ca.Sparsity, rows: np.ndarray, cols: np.ndarray, N: int) -> ca.DM:
+        """rows_i * cols_j on the nonzeros of ``sparsity``, repeated for N stages: what a
+        stage derivative in model units is multiplied by to be one in IPOPT's units."""
+        r, c = sparsity.get_triplet()
+        return ca.repmat(ca.DM(sparsity, rows[np.array(r, int)] * cols[np.array(c, int)]), 1, N)
 
     def _build(self):
         p, act, N, ns, m = self.problem, self.act, self.problem.N, self.ns, self.m
@@ -166,9 +180,10 @@ class MultipleShooting:
 
         w = ca.MX.sym("w", nv * N)
         V = ca.reshape(w, nv, N)
-        sp0 = ca.DM(p.prepared.state / self.s_scale)
-        SP = ca.horzcat(sp0, V[head:, :-1])
-        S = V[head:, :] * ca.repmat(ca.DM(self.s_scale), 1, N)
+        sc, vc, rc = self._scales()
+        Vu = V * ca.repmat(ca.DM(vc), 1, N)             # in the model's units
+        SPu = ca.horzcat(ca.DM(p.prepared.state), Vu[head:, :-1])
+        S = Vu[head:, :]
         U = V[0, :]
         C_full = np.zeros((1, ns))
         C_full[0, act.layout.z] = p.C_out
@@ -182,13 +197,13 @@ class MultipleShooting:
         extra = []                               # cheap constraints, differentiated by CasADi
         if p.current_rms is not None:
             extra.append(p.mean_square_current(S[act.layout.i, :]))
-        sc = ca.DM(self.s_scale)
-        g_stage = ca.vec(stage.map(N)(SP, V, sc))
+        g_stage = ca.vec(stage.map(N)(SPu, Vu) * ca.repmat(ca.DM(rc), 1, N))
         g_extra = ca.vertcat(*extra)
         g_all = ca.vertcat(g_stage, g_extra)
 
         # Jacobian: stage k's rows touch s[k] (tail of v[k-1]) and v[k], a contiguous range
-        blocks = ca.horzsplit(jac.map(N)(SP, V, sc), nz)
+        cz = np.concatenate([sc, vc])
+        blocks = ca.horzsplit(jac.map(N)(SPu, Vu) * self._scaled_like(jac.sparsity_out(0), rc, cz, N), nz)
         rows = [ca.horzcat(blocks[0][:, ns:], ca.MX(nc, (N - 1) * nv))]
         for k in range(1, N):
             start = (k - 1) * nv + head
@@ -201,7 +216,7 @@ class MultipleShooting:
         # differentiated by CasADi; the exact Hessian adds the dynamics' curvature
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_all.numel())
         lagrangian_cheap = lam_f * f + ca.dot(lam_g[nc * N:], g_extra)
-        self._hessian_parts = (w, SP, V, lam_f, lam_g, ca.hessian(lagrangian_cheap, w)[0])
+        self._hessian_parts = (w, SPu, Vu, lam_f, lam_g, ca.hessian(lagrangian_cheap, w)[0])
         self.hessian = act.cfg.ocp.hessian
 
         self.nlp = {"x": w, "f": f, "g": g_all}
@@ -253,19 +268,23 @@ class MultipleShooting:
         return ca.Function("nlp_hess_l", [w, ca.MX.sym("p", 0), lam_f, lam_g], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
-    def _stage_hessian(self, SP, V, lam, N):
-        """Sum over stages of the Hessian of lam_k' c_k (built symbolically per stage:
-        sparse, each moment fraction couples only to itself and the fields), placed in
-        the NLP's variables. Stage blocks overlap only with their neighbours, so even and
-        odd stages each form one block-diagonal matrix."""
-        sp, v, sc, c = self._stage_expression()
-        z, mult = ca.vertcat(sp, v), ca.SX.sym("lam", c.numel())
-        hess = codegen.derived("stage_hess", ca.Function("stage", [sp, v, sc], [c]),
-                               lambda: ca.Function("stage_hess", [sp, v, sc, mult],
+    def _stage_hessian(self, SPu, Vu, lam, N):
+        """Sum over stages of the Hessian of lam_k' c_k (built symbolically per stage in
+        the model's units, then scaled: sparse, each moment fraction couples only to itself
+        and the fields), placed in the NLP's variables. Stage blocks overlap only with
+        their neighbours, so even and odd stages each form one block-diagonal matrix."""
+        s, v, c = self._stage_expression()
+        z, mult = ca.vertcat(s, v), ca.SX.sym("lam", c.numel())
+        hess = codegen.derived("stage_hess", ca.Function("stage", [s, v], [c]),
+                               lambda: ca.Function("stage_hess", [s, v, mult],
                                                    [ca.hessian(ca.dot(mult, c), z)[0]]))
         nv, ns, head = self.nv, self.ns, self.head
         nz = ns + nv
-        hb = ca.horzsplit(hess.map(N)(SP, V, ca.DM(self.s_scale), ca.reshape(lam, c.numel(), N)), nz)
+        sc, vc, rc = self._scales()
+        cz = np.concatenate([sc, vc])
+        mu = ca.reshape(lam, c.numel(), N) * ca.repmat(ca.DM(rc), 1, N)   # multipliers of c_u
+        hb = ca.horzsplit(hess.map(N)(SPu, Vu, mu)
+                          * self._scaled_like(hess.sparsity_out(0), cz, cz, N), nz)
         parity = []
         for first in (0, 1):
             parts, size = [], 0
