@@ -29,7 +29,7 @@ def measure(cfg, seconds: float) -> dict:
     act.step_function
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
-    prepared = prepare(act)
+    prepared = prepare(act, cache=False)      # the simulation, not the cache read
     protocol = time.perf_counter() - t0
     n = int(round(seconds / act.dt))
     u = np.sin(2 * np.pi * 300 * act.dt * np.arange(n))
