@@ -8,8 +8,9 @@ same machine is compiled once (seconds), later runs load it in milliseconds. Wit
 compiler the Function is returned as it is and runs in CasADi's virtual machine.
 
 ``derived`` keeps a Function built from another one (its Jacobian, say) in the same
-folder, keyed by a hash of the other's serialization: whatever changes the source
-expression (parameters, code) changes the key.
+folder, keyed by a hash of the other's serialization and a name: whatever changes the
+source expression (parameters, model code) changes the key; a change of how the derived
+Function is built from it needs a new name.
 """
 from __future__ import annotations
 

@@ -39,6 +39,10 @@ def main(argv=None) -> int:
     except USER_ERRORS as exc:
         print(f"hocp {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"hocp {args.command}: interrupted (results already in place are kept)",
+              file=sys.stderr)
+        return 130
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"hocp {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
