@@ -45,6 +45,7 @@ def foreign_entries(folder: Path) -> list[str]:
 
 
 def refuse_foreign(path: Path) -> None:
+    """An InputError naming the entries hocp did not write, if there are any."""
     foreign = foreign_entries(path)
     if foreign:
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
@@ -57,9 +58,10 @@ class ResultFolder:
 
     Created before the work starts, it refuses a non-empty folder unless ``force``, and
     even with ``force`` replaces only a folder that hocp wrote and that holds nothing else
-    (the marker file ``.hocp-results`` lists what hocp wrote there). The files are written into a temporary sibling inside
-    ``with folder as d:``; on success the old folder is moved aside, the new one moved in,
-    and only then the old one deleted, so a failed run leaves the old results."""
+    (the marker file ``.hocp-results`` lists what hocp wrote there). The files are written
+    into a temporary sibling inside ``with folder as d:``; on success the old folder is
+    moved aside, the new one moved in, and only then the old one deleted, so a failed run
+    leaves the old results."""
 
     def __init__(self, path: str | Path, force: bool):
         self.path = Path(path)
@@ -82,7 +84,7 @@ class ResultFolder:
     def __enter__(self) -> Path:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
-        (self._tmp / MARKER).write_text("written by hocp\n")
+        (self._tmp / MARKER).write_text(_MARKER_HEAD + "\n")
         return self._tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:
