@@ -91,6 +91,10 @@ def test_unreadable_and_malformed_files(tmp_path):
     f.write_text("- a list\n")
     with pytest.raises(ConfigError, match="mapping"):
         load_config(f)
+    f.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\ncoil: {{resistance_ohm: 3.0}}\n"
+                 "coil: {turns_per_m: 6000}\n")              # the first would be lost
+    with pytest.raises(ConfigError, match=r"line 3 .*key 'coil' given twice"):
+        load_config(f)
 
 
 def test_extends_cycle_is_reported(tmp_path):

@@ -135,7 +135,8 @@ def test_a_folder_of_another_experiment_is_not_touched_without_force(tmp_path):
      ["ocp.weights.R_per_V2_s", "greater than or equal to 0"]),
     ("sweep: {design.ocp.no_such_key: [1.0]}\n", None, ["ocp.no_such_key", "unknown key"]),
     ("sweep: {design.ocp.reference.periods: [2.0]}\n", None, ["ocp.reference.periods", "no effect"]),
-    ("plant_overrides: {rig: {sample_rate_Hz: 20000.0}}\n", None, ["sample_rate_Hz", "equal"]),
+    ("sweep: {plant.rig.sample_rate_Hz: [20000.0]}\n", None, ["sample_rate_Hz", "equal"]),
+    ("name: other\n", None, ["key 'name' given twice"]),
 ])
 def test_malformed_experiment_files_give_one_line_naming_the_key(tmp_path, extra, cases, fragments):
     kw = {"extra": extra} if cases is None else {"extra": extra, "cases": cases}

@@ -38,6 +38,22 @@ def _construct_number(loader, node):
 _Loader.add_constructor("tag:yaml.org,2002:float", _construct_number)
 
 
+def _construct_mapping(loader, node):
+    """A mapping whose keys are each given once: YAML would keep the last of two, and a
+    key written twice is a slip whose first value would be silently lost."""
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"key {key!r} given twice in one mapping", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=True)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
 def read_yaml(path: str | Path) -> Any:
     path = Path(path)
     try:
