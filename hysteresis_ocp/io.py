@@ -125,6 +125,17 @@ def read_csv_rows(path: str | Path) -> list[list[str]]:
         raise InputError(f"{path}: not a CSV text file") from None
 
 
+def csv_header(rows: list[list[str]], path: str | Path) -> list[str]:
+    """The column names of a CSV's first row, each once (a column named twice would
+    leave which one is meant to chance)."""
+    header = [h.strip() for h in rows[0]]
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise InputError(f"{path}: column {', '.join(repr(h) for h in twice)} appears twice "
+                         "in the header")
+    return header
+
+
 def read_table(path: str | Path) -> dict[str, np.ndarray]:
     """A CSV that hocp wrote (header row, numbers, NaN allowed) as named columns."""
     rows = read_csv_rows(path)
@@ -171,7 +182,7 @@ def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int =
     rows = read_csv_rows(path)
     if not rows:
         raise InputError(f"{path}: empty file")
-    header = [h.strip() for h in rows[0]]
+    header = csv_header(rows, path)
     if column not in header:
         raise InputError(f"{path}: no column '{column}' (columns: {', '.join(header)})")
     try:

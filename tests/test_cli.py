@@ -84,6 +84,7 @@ def test_an_unexpected_failure_is_one_line_with_its_own_exit_code(monkeypatch, c
     ("t_s,V_dac_V\n0,0.1\n", "at least 2 samples"),
     ("t_s,V_dac_V\n0,x\n0.0001,0.2\n", "non-numeric"),
     ("t_s,V_dac_V\n0,0.1\n0.0001,-11\n0.0002,0.1\n", "-11 V at row 3, beyond the DAC range +-10 V"),
+    ("t_s,V_dac_V,V_dac_V\n0,0.1,0.2\n0.0001,0.2,0.3\n", "column 'V_dac_V' appears twice"),
 ])
 def test_bad_input_csv(tmp_path, content, fragment):
     f = tmp_path / "u.csv"

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import read_csv_rows
+from ..io import csv_header, read_csv_rows
 
 CURRENT = ("i_meas_A", "i_A")
 DISPLACEMENT = ("y_meas_m", "y_m")
@@ -65,7 +65,7 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
     rows = read_csv_rows(path)
     if not rows:
         raise InputError(f"{path}: empty file (needs columns {COLUMNS_HELP})")
-    header = [h.strip() for h in rows[0]]
+    header = csv_header(rows, path)
     cols = {}
     for role, options in (("current", CURRENT), ("displacement", DISPLACEMENT)):
         found = [c for c in options if c in header]
