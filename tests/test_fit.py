@@ -206,7 +206,9 @@ def test_cli_writes_a_config_every_command_loads(cli_case):
     fitted = load_config(d / "fitted.yaml")
     assert fitted.force.a1_N_per_A_m == pytest.approx(65.4, rel=2e-3)
     assert "\n# solver: " in (d / "fitted.yaml").read_text() and "(converged)" in (d / "fitted.yaml").read_text()
-    assert fitted.model_dump(exclude={"force"}) == load_config(d / "start.yaml").model_dump(exclude={"force"})
+    assert fitted.description.startswith("Fitted by hocp fit from start.yaml")
+    assert fitted.model_dump(exclude={"force", "description"}) == load_config(
+        d / "start.yaml").model_dump(exclude={"force", "description"})
     assert {p.name for p in (d / "fitted-report").iterdir()} == {
         ".hocp-results", "report.txt", "report.json", "fit-simulate.csv", "loops-simulate.png"}
     # nothing is overwritten without --force, and errors are one line with exit code 2

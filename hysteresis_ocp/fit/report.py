@@ -126,7 +126,10 @@ def write_config(path: Path, r: FitResult, header: str) -> None:
     verdict = (f"solver: {r.status} (converged)" if r.success else
                f"solver: {r.status}: NOT CONVERGED, these values are not a calibration")
     text = "".join(f"# {line}\n" for line in [*header.splitlines(), verdict])
-    text += yaml.safe_dump(r.config.model_dump(), sort_keys=False, default_flow_style=None)
+    data = r.config.model_dump()
+    # the start config's description would claim its own provenance for these values
+    data["description"] = " ".join(header.split()) + f" ({verdict})"
+    text += yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
