@@ -209,6 +209,7 @@ def test_force_keeps_what_a_user_added_to_a_results_folder(quick_config, tmp_pat
 @pytest.mark.parametrize("args, fragments", [
     (["--freq", "100", "--periods", "inf"], ["--periods inf", "finite"]),
     (["--freq", "4000", "--periods", "0.1"], ["--periods 0.1", "shorter than one"]),
+    (["--freq", "0.01"], ["5000000 samples", "at most 1000000"]),    # was silent for hours
 ])
 def test_simulate_degenerate_drives(quick_config, args, fragments, tmp_path):
     assert_clean_error(hocp("simulate", "--plant", str(quick_config), *args,

@@ -36,6 +36,9 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
+MAX_SAMPLES = 1_000_000
+
+
 def run(args) -> int:
     _, plant = load_design_and_plant(args)
     dt = 1.0 / plant.rig.sample_rate_Hz
@@ -60,6 +63,11 @@ def run(args) -> int:
                              f"{dt:g} s sample at {args.freq:g} Hz")
         u = args.offset + args.amplitude * np.sin(2 * np.pi * args.freq * dt * np.arange(n))
         label, default_out = f"{args.freq:g} Hz, {args.amplitude:g} V", f"results/simulate-{args.freq:g}Hz"
+    if u.size > MAX_SAMPLES:
+        raise InputError(f"the drive has {u.size} samples; hocp simulate runs at most "
+                         f"{MAX_SAMPLES} ({MAX_SAMPLES * dt:g} s of signal, minutes of "
+                         "simulation and a CSV of as many rows): shorten --periods or raise "
+                         "--freq, or use Actuator.simulate from Python")
     folder = io.ResultFolder(args.out or default_out, args.force)
 
     act = Actuator(plant)
