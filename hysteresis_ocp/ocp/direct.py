@@ -137,11 +137,18 @@ class MultipleShooting:
         self._stage = s, v, ca.vertcat(v[1 + 2 * m:] - s_next, res)
         return self._stage
 
+    def _stage_function(self) -> ca.Function:
+        """stage(s, v) -> c, the source (and cache key) of the stage derivatives."""
+        if not hasattr(self, "_stage_fn"):
+            s, v, c = self._stage_expression()
+            self._stage_fn = ca.Function("stage", [s, v], [c])
+        return self._stage_fn
+
     def _stage_functions(self):
         """The stage constraints and their Jacobian in z = (s, v), SX Functions of (s, v);
         the Jacobian takes a second to build and comes from the cache."""
         s, v, c = self._stage_expression()
-        stage = ca.Function("stage", [s, v], [c])
+        stage = self._stage_function()
         jac = codegen.derived("stage_jac", stage, lambda: ca.Function(
             "stage_jac", [s, v], [ca.jacobian(c, ca.vertcat(s, v))]))
         return stage, jac
@@ -275,7 +282,7 @@ class MultipleShooting:
         their neighbours, so even and odd stages each form one block-diagonal matrix."""
         s, v, c = self._stage_expression()
         z, mult = ca.vertcat(s, v), ca.SX.sym("lam", c.numel())
-        hess = codegen.derived("stage_hess", ca.Function("stage", [s, v], [c]),
+        hess = codegen.derived("stage_hess", self._stage_function(),
                                lambda: ca.Function("stage_hess", [s, v, mult],
                                                    [ca.hessian(ca.dot(mult, c), z)[0]]))
         nv, ns, head = self.nv, self.ns, self.head
