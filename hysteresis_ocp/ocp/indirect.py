@@ -49,15 +49,14 @@ class Indirect:
 
     ``adjoint``: "consistent" (co-states for the HEM fractions, the exact gradient) or
     "paper" (fractions' co-states dropped). ``max_iter``: L-BFGS-B iterations; ``tol``:
-    the result counts as converged when the largest projected gradient component of the
-    scaled cost (J over J_scale, fields in units of FIELD_SCALE) is below it or below
-    ``rel_tol`` times its value at the start. The iteration stops there, or earlier when
-    its line search finds no decrease (the tracking error is a small difference of large
-    displacements, so J carries rounding of ~1e-12 relative near the optimum), and is
-    judged by the same test however it stopped. No stop on the cost's relative
-    decrease: that test is absolute for a scaled cost below one (scipy divides by
-    max(|f|, 1)), and on the 100 Hz case of tests/test_ocp_indirect.py it stopped the
-    solver at 1e-4 of the start's gradient, on one machine and not another."""
+    L-BFGS-B converges when the largest projected gradient component of the scaled cost
+    (J over J_scale, fields in units of FIELD_SCALE) is below it; this counts as
+    converged only if the projected gradient has also dropped to ``rel_tol`` times its
+    value at the start. A stop for any other reason (iteration limit, a line search that
+    finds no decrease) is not converged. Scipy's stop on the cost's relative decrease is
+    off (ftol 0): for a scaled cost below one it is an absolute test (scipy divides by
+    max(|f|, 1)), and it stopped the 100 Hz case of tests/test_ocp_indirect.py at 1e-4
+    of the start's gradient on one machine and not on another."""
 
     def __init__(self, problem: TrackingProblem, adjoint: str = "consistent",
                  max_iter: int = 5000, tol: float = 1e-9, rel_tol: float = 1e-5):
@@ -199,12 +198,10 @@ class Indirect:
         def record(z):
             J, g = (last["J"], last["g"]) if np.array_equal(z, last.get("z")) else \
                 self.gradient(z * FIELD_SCALE)
-            pg = _projected_norm(z, g * FIELD_SCALE / self.J_scale, lo / FIELD_SCALE,
-                                 hi / FIELD_SCALE)
-            history.append({"iteration": len(history), "cost": J, "projected_gradient": pg,
+            history.append({"iteration": len(history), "cost": J,
+                            "projected_gradient": _projected_norm(z, g * FIELD_SCALE / self.J_scale,
+                                                                  lo / FIELD_SCALE, hi / FIELD_SCALE),
                             "time_s": time.perf_counter() - t0})
-            if len(history) > 1 and pg <= max(self.tol, self.rel_tol * history[0]["projected_gradient"]):
-                raise StopIteration   # converged by the relative test: L-BFGS-B's is absolute
 
         record(H0 / FIELD_SCALE)                      # iteration 0: the start
         from scipy.optimize import minimize   # imported here: only this solver needs it
@@ -220,15 +217,11 @@ class Indirect:
         pg = _projected_norm(opt.x, g * FIELD_SCALE / self.J_scale, lo / FIELD_SCALE,
                              hi / FIELD_SCALE)
         pg0 = history[0]["projected_gradient"]
-        # judged by the gradient, not by L-BFGS-B's flag: a line search that finds no
-        # decrease at the rounding floor is a stop there, not a failure
-        converged = pg <= max(self.tol, self.rel_tol * pg0)
+        converged = bool(opt.success) and pg <= max(self.tol, self.rel_tol * pg0)
         i = S[act.layout.i]
         y = (p.C_out @ S[act.layout.z]).ravel() - p.y_offset
         error = percent_rms_error(y[p.tracked], p.reference)
-        message = ("projected gradient below tol or rel_tol of the start's"
-                   if "StopIteration" in str(opt.message) else str(opt.message))
-        status = (f"{'converged' if converged else 'not converged'}: {message}, "
+        status = (f"{'converged' if converged else 'not converged'}: {opt.message}, "
                   f"projected gradient {pg:.2g} ({pg / pg0 if pg0 else 0:.2g} of the start's)")
         violated = self._violated_bounds(u, i)
         if violated:
@@ -243,7 +236,7 @@ class Indirect:
             method=f"indirect: {self.adjoint} adjoint, L-BFGS-B on the reduced cost, "
                    "field input, voltage by (32)",
             stats={"history": history, "function_evaluations": int(opt.nfev),
-                   "projected_gradient": pg, "scipy_message": message,
+                   "projected_gradient": pg, "scipy_message": str(opt.message),
                    "adjoint": self.adjoint, "field_A_per_m": H},
             **replay)
 
