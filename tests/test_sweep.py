@@ -168,3 +168,13 @@ def test_workers_get_one_blas_thread_unless_the_user_chose(monkeypatch):
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
     limit_blas_threads()
     assert os.environ["OPENBLAS_NUM_THREADS"] == "4"
+
+
+@pytest.mark.parametrize("path", sorted((CONFIGS.parent / "experiments").glob("*.yaml")),
+                         ids=lambda p: p.name)
+def test_shipped_experiment_files_are_valid(path):
+    """Every experiment file in experiments/ validates, with every case's design and plant
+    config, and names its results folder after the file."""
+    from hysteresis_ocp.experiment.sweep import Experiment
+    exp = Experiment.load(path)
+    assert exp.units and exp.spec.name == path.stem

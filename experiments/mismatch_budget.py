@@ -1,0 +1,117 @@
+"""What each of the rig's calibration offsets costs the open-loop and hybrid controllers.
+
+Table 3's cases at 500 Hz and up (experiments/table3.yaml: design model oty77-rod.yaml,
+rig oty77-rig.yaml, the same PI gains, noise and error measure) are run again with one
+of the rig's parameter offsets set back to the design model's value at a time, then
+with all of them set back (what the sharp kernel, its fine grid and the noise leave),
+then with the noise off as well. The optimal input is solved once per frequency and
+shared by every variant, so the rows differ by the rig only; the first row is Table 3
+itself. Each run is one unit of the sweep machinery (``experiment.sweep.run_unit``),
+whose files are kept under the output folder (variant<k>/<case>/).
+
+Run:  python experiments/mismatch_budget.py [--out results/mismatch_budget]
+      (about 10 minutes on one core; prints a Markdown table, writes budget.csv/.md)
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+from hysteresis_ocp.config import load_config
+from hysteresis_ocp.config.loader import deep_merge, read_yaml
+from hysteresis_ocp.experiment.sweep import Experiment, ExperimentSpec, run_unit
+
+HERE = Path(__file__).resolve().parent
+TABLE3 = HERE / "table3.yaml"
+RIG = HERE.parent / "configs" / "oty77-rig.yaml"
+FREQS = (500, 700, 1000)
+# the rig's keys that are not calibration offsets: the kernel, its grid and the noise
+NOT_OFFSETS = ("material.smoothing_width_A_per_m", "material.grid", "rig.noise")
+
+
+def leaves(data: dict, prefix: str = "") -> dict:
+    """key path -> value of every leaf of a config mapping (NOT_OFFSETS kept whole)."""
+    out = {}
+    for k, v in data.items():
+        path = f"{prefix}{k}"
+        if isinstance(v, dict) and path not in NOT_OFFSETS:
+            out.update(leaves(v, path + "."))
+        else:
+            out[path] = v
+    return out
+
+
+def nested(path: str, value) -> dict:
+    node = value
+    for part in reversed(path.split(".")):
+        node = {part: node}
+    return node
+
+
+def offsets() -> dict[str, tuple]:
+    """key path -> (rig value, design value), for the rig file's own keys that differ."""
+    own = {k: v for k, v in read_yaml(RIG).items() if k not in ("extends", "name", "description")}
+    design = load_config(RIG.parent / "oty77-rod.yaml").model_dump()
+    out = {}
+    for path, value in leaves(own).items():
+        if path in NOT_OFFSETS:
+            continue
+        node = design
+        for part in path.split("."):
+            node = node[part]
+        if node != value:
+            out[path] = (value, node)
+    return out
+
+
+def main():
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--out", default="results/mismatch_budget")
+    a.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    args = a.parse_args()
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.force:
+        sys.exit(f"mismatch_budget: --out {out}: not empty; choose another or add --force")
+    base = read_yaml(TABLE3)
+    base["cases"] = [c for c in base["cases"] if c["frequency_Hz"] in FREQS]
+    base["controllers"] = ["open_loop", "hybrid"]
+    offs = offsets()
+    all_back = {}
+    for path, (_, design_value) in offs.items():
+        all_back = deep_merge(all_back, nested(path, design_value))
+    variants = [("rig (Table 3)", {})]
+    variants += [(f"{p} {rv:g} -> {dv:g}", nested(p, dv)) for p, (rv, dv) in offs.items()]
+    variants += [("all offsets back", all_back),
+                 ("all offsets back, no noise", deep_merge(all_back, nested(
+                     "rig.noise", {"displacement_V_rms": 0.0, "current_V_rms": 0.0})))]
+    shared = {}                                    # one solve per frequency for all rows
+    rows = []
+    for k, (label, override) in enumerate(variants):
+        spec = {**base, "name": f"budget{k}", "plant_overrides": override}
+        exp = Experiment(ExperimentSpec.model_validate(spec), TABLE3)
+        row = {"variant": label}
+        for unit in exp.units:
+            rec = run_unit(spec, str(TABLE3), unit, str(out / f"variant{k}" / unit["id"]),
+                           shared.setdefault(unit["frequency_Hz"], {}))
+            if rec["status"] != "done":
+                sys.exit(f"mismatch_budget: {label}, {unit['id']}: {rec.get('reason')}")
+            for ctl in ("open_loop", "hybrid"):
+                row[f"{ctl} {unit['frequency_Hz']:g} Hz"] = rec["runs"][ctl]["percent_rms_error"]
+        rows.append(row)
+        print(f"{label:45s} " + " ".join(f"{v:6.3f}" for v in list(row.values())[1:]), flush=True)
+    cols = list(rows[0])
+    with open(out / "budget.csv", "w", newline="") as fh:       # percent RMS error (35)
+        w = csv.writer(fh)
+        w.writerow([c.replace(" ", "_") for c in cols])
+        w.writerows([r["variant"]] + [f"{r[c]:.6g}" for c in cols[1:]] for r in rows)
+    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    md += ["| " + " | ".join([r["variant"]] + [f"{r[c]:.3g}" for c in cols[1:]]) + " |"
+           for r in rows]
+    (out / "budget.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()
