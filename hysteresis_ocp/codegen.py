@@ -23,6 +23,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from .config.loader import ConfigError
+
 CC = os.environ.get("HOCP_CC", "gcc")
 FLAGS = ("-O2", "-fPIC", "-shared")
 
@@ -31,6 +33,29 @@ def cache_dir() -> Path:
     root = os.environ.get("HOCP_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "hysteresis_ocp")
     return Path(root)
+
+
+def eval_threads() -> int:
+    """Threads for evaluating a Function mapped over independent stages: HOCP_THREADS, or
+    the machine's cores. Each stage is computed alone, in the same order of operations,
+    so the count changes the time only, never the numbers. ``hocp run`` sets 1 in its
+    workers, which already fill the cores."""
+    raw = os.environ.get("HOCP_THREADS", "")
+    if raw == "":
+        return max(1, os.cpu_count() or 1)
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"HOCP_THREADS={raw!r}: must be a whole number >= 1")
+    return n
+
+
+def mapped(f: ca.Function, n: int) -> ca.Function:
+    """``f`` mapped over ``n`` independent evaluations, on eval_threads() threads."""
+    k = min(eval_threads(), n)
+    return f.map(n, "thread", k) if k > 1 else f.map(n)
 
 
 def compiler_available() -> bool:

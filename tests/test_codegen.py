@@ -1,8 +1,13 @@
-"""The cache of derived Functions: built once per source, loaded after, keyed by source."""
+"""The cache of derived Functions: built once per source, loaded after, keyed by source;
+mapped stage functions on threads."""
 import casadi as ca
 import numpy as np
+import pytest
 
+from conftest import variant
 from hysteresis_ocp import codegen
+from hysteresis_ocp.config.loader import ConfigError
+from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 
 
 def _source(c):
@@ -43,3 +48,26 @@ def test_another_source_gets_its_own_entry(tmp_path, monkeypatch):
         np.testing.assert_allclose(np.array(f(z)).diagonal()[1:],
                                    c * np.cos(z[1:]) * z[0], rtol=1e-14)
     assert built == [2.0, 3.0] and len(list(tmp_path.glob("jac-*.casadi"))) == 2
+
+
+def test_threads_change_the_time_not_the_numbers(monkeypatch):
+    """The direct solver's stage maps on 1 and 2 threads: the same solution to the bit."""
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
+                  protocol={"magnetization": None}, numerics={"substeps": 1})
+    runs = []
+    for threads in ("1", "2"):
+        monkeypatch.setenv("HOCP_THREADS", threads)
+        r = MultipleShooting(tracking_problem(cfg, 1000, amplitude=20e-6, periods=2)).solve()
+        assert r.success, r.status
+        runs.append(r)
+    np.testing.assert_array_equal(runs[0].u, runs[1].u)
+    assert runs[0].iterations == runs[1].iterations
+
+
+def test_a_bad_thread_count_is_a_config_error(monkeypatch):
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv("HOCP_THREADS", bad)
+        with pytest.raises(ConfigError, match="HOCP_THREADS"):
+            codegen.eval_threads()
+    monkeypatch.setenv("HOCP_THREADS", "3")
+    assert codegen.eval_threads() == 3

@@ -126,8 +126,11 @@ def limit_blas_threads() -> None:
     the pool already fills the cores, and BLAS threads of parallel IPOPT solves spinning
     against each other nearly doubled the wall time (Table 3: 359 s against 203 s,
     docs/experiments.md). Also with one worker, so that --jobs does not change the
-    floating-point order and the numbers. Spawned workers inherit the environment."""
+    floating-point order and the numbers. Likewise one thread for the optimizer's
+    mapped stage functions (HOCP_THREADS, codegen.eval_threads). Spawned workers
+    inherit the environment."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("HOCP_THREADS", "1")
 
 
 def _status(unit_folder: Path) -> str | None:

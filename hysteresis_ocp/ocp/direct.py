@@ -204,13 +204,13 @@ class MultipleShooting:
         extra = []                               # cheap constraints, differentiated by CasADi
         if p.current_rms is not None:
             extra.append(p.mean_square_current(S[act.layout.i, :]))
-        g_stage = ca.vec(stage.map(N)(SPu, Vu) * ca.repmat(ca.DM(rc), 1, N))
+        g_stage = ca.vec(codegen.mapped(stage, N)(SPu, Vu) * ca.repmat(ca.DM(rc), 1, N))
         g_extra = ca.vertcat(*extra)
         g_all = ca.vertcat(g_stage, g_extra)
 
         # Jacobian: stage k's rows touch s[k] (tail of v[k-1]) and v[k], a contiguous range
         cz = np.concatenate([sc, vc])
-        blocks = ca.horzsplit(jac.map(N)(SPu, Vu) * self._scaled_like(jac.sparsity_out(0), rc, cz, N), nz)
+        blocks = ca.horzsplit(codegen.mapped(jac, N)(SPu, Vu) * self._scaled_like(jac.sparsity_out(0), rc, cz, N), nz)
         rows = [ca.horzcat(blocks[0][:, ns:], ca.MX(nc, (N - 1) * nv))]
         for k in range(1, N):
             start = (k - 1) * nv + head
@@ -290,7 +290,7 @@ class MultipleShooting:
         sc, vc, rc = self._scales()
         cz = np.concatenate([sc, vc])
         mu = ca.reshape(lam, c.numel(), N) * ca.repmat(ca.DM(rc), 1, N)   # multipliers of c_u
-        hb = ca.horzsplit(hess.map(N)(SPu, Vu, mu)
+        hb = ca.horzsplit(codegen.mapped(hess, N)(SPu, Vu, mu)
                           * self._scaled_like(hess.sparsity_out(0), cz, cz, N), nz)
         parity = []
         for first in (0, 1):
