@@ -91,8 +91,16 @@ def run(args) -> int:
                   f"{r.solve_s:.1f} s", flush=True)
 
     if indirect:
+        from tqdm import tqdm     # imported here: only this method runs long enough to need it
         problem = tracking_problem(cfg, args.freq, amplitude, args.periods, route=route)
-        r, stages, n_variables = Indirect(problem).solve(), [], problem.N
+        method = Indirect(problem)
+        with tqdm(total=method.max_iter, desc="L-BFGS-B", unit="it", disable=args.quiet,
+                  leave=False) as bar:
+            def iteration(entry):
+                bar.n = entry["iteration"]
+                bar.set_postfix_str(f"projected gradient {entry['projected_gradient']:.2g}")
+            r = method.solve(progress=iteration)
+        stages, n_variables = [], problem.N
     else:
         out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress, route,
                                       window_progress)

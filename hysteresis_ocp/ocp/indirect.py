@@ -178,10 +178,11 @@ class Indirect:
         i = amp * np.sin(w * p.dt * (k - p.lead_in) - np.angle(gain))
         return np.clip(act.coil.field(i), *self.field_bounds())
 
-    def solve(self, H0=None) -> OCPResult:
+    def solve(self, H0=None, progress=None) -> OCPResult:
         """Minimize J over the fields by L-BFGS-B from ``H0`` (A/m; default the
         first-harmonic guess). ``stats["history"]``: cost, projected gradient and time
-        at the start (iteration 0) and after every iteration."""
+        at the start (iteration 0) and after every iteration; ``progress(entry)`` is
+        called with each of them."""
         p, act = self.problem, self.act
         H0 = self.initial_guess() if H0 is None else np.asarray(H0, float)
         lo, hi = self.field_bounds()
@@ -202,6 +203,8 @@ class Indirect:
                             "projected_gradient": _projected_norm(z, g * FIELD_SCALE / self.J_scale,
                                                                   lo / FIELD_SCALE, hi / FIELD_SCALE),
                             "time_s": time.perf_counter() - t0})
+            if progress:
+                progress(history[-1])
 
         record(H0 / FIELD_SCALE)                      # iteration 0: the start
         from scipy.optimize import minimize   # imported here: only this solver needs it
