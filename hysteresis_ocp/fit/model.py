@@ -42,7 +42,8 @@ from ..plant import chain
 from ..plant.actuator import COIL_RESIDUAL_LIMIT
 from ..plant.coil import CoilModel
 from ..plant.material import build_hem, kernel_parameters
-from ..plant.structure import foh_discretize, magnetostrictive_force, structure_state_space
+from ..plant.structure import (foh_discretize, foh_step, magnetostrictive_force,
+                               static_state, structure_state_space)
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,7 @@ class FieldDrivenModel:
         coil = CoilModel(cfg, hem)
         mech = structure_state_space(cfg).series(chain.sensor_state_space(cfg.rig))
         Phi, G0, G1 = foh_discretize(mech, self.h)
-        z_static = -np.linalg.solve(mech.A, mech.B).ravel()
+        z_static = static_state(mech)
         f = cfg.force
         rev = k.mode == "reversible"
         kc = [k.eta, k.M_R, 1.0 if rev else k.a, 1.0 if rev else k.rate_prefactor,
@@ -263,7 +264,7 @@ class FieldDrivenModel:
             if newton is not None and j < m:
                 H = newton(x, M, H_prev, d[m + j], H, c)
             x, M_new = hem_update(x, H, h)
-            z = ca.mtimes(Phi, z) + G0 * force(M) + G1 * force(M_new)
+            z = foh_step(Phi, G0, G1, z, force(M), force(M_new))
             r += coil.flux_residual(coil.flux(H_prev, M), coil.current(H_prev), d[m + j], h,
                                     H, M_new)
             H_prev, M = H, M_new

@@ -26,7 +26,8 @@ from ..config.schema import ActuatorConfig
 from . import chain
 from .coil import CoilModel
 from .material import build_hem
-from .structure import foh_discretize, magnetostrictive_force, structure_state_space
+from .structure import (foh_discretize, foh_step, magnetostrictive_force, static_state,
+                        structure_state_space)
 
 OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas", "coil_residual")
 # largest flux residual (A/m) the coil solve may leave: 1e-5 of the field's range, a
@@ -135,7 +136,7 @@ class Actuator:
         x = self.x0
         M = float(self.hem.magnetization_function(x, H))
         F = float(magnetostrictive_force(M, self.cfg))
-        z = -np.linalg.solve(self.mech.A, self.mech.B).ravel() * F
+        z = static_state(self.mech) * F
         s = np.zeros(self.layout.size)
         L = self.layout
         s[L.lam], s[L.M], s[L.x], s[L.z] = self.coil.flux(H, M), M, x, z
@@ -212,7 +213,7 @@ class Actuator:
         i_new = self.coil.current(H_new)
         lam_new = self.coil.flux_after(lam, i, v_mean, h, i_new)
         F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
-        z_new = ca.mtimes(ca.DM(self.Phi), z) + ca.DM(self.G0) * F + ca.DM(self.G1) * F_new
+        z_new = foh_step(ca.DM(self.Phi), ca.DM(self.G0), ca.DM(self.G1), z, F, F_new)
         return ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new)
 
     def displacement(self, s):

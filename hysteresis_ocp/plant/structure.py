@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from ..config.schema import ActuatorConfig, Lumped, Rod
@@ -92,9 +93,14 @@ def structure_state_space(cfg: ActuatorConfig) -> StateSpace:
     return rod_state_space(s.rod, cfg.geometry.length_m, cfg.geometry.area_m2)
 
 
+def static_state(ss: StateSpace) -> np.ndarray:
+    """The state at rest under a unit constant force (per N): A x + B = 0."""
+    return -np.linalg.solve(ss.A, ss.B).ravel()
+
+
 def static_compliance(ss: StateSpace) -> float:
     """Tip displacement per unit static force, m/N."""
-    return float(-(ss.C @ np.linalg.solve(ss.A, ss.B)).item())
+    return float((ss.C @ static_state(ss)).item())
 
 
 def first_mode_Hz(ss: StateSpace) -> float:
@@ -118,3 +124,9 @@ def foh_discretize(ss: StateSpace, dt: float):
     E = scipy.linalg.expm(big)
     Phi, Gam, Lam = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
     return Phi, Gam - Lam, Lam
+
+
+def foh_step(Phi, G0, G1, z, F, F_next):
+    """One step of :func:`foh_discretize`'s update, z' = Phi z + G0 F + G1 F_next, for
+    the force F at the step's start and F_next at its end (N); CasADi or numbers."""
+    return ca.mtimes(Phi, z) + G0 * F + G1 * F_next
