@@ -188,3 +188,19 @@ def test_a_stop_at_the_acceptable_level_is_not_reported_as_converged():
     assert [ph["status"] for ph in r.stats["hessian_phases"]] == [
         "Solved_To_Acceptable_Level", "Solved_To_Acceptable_Level"]   # then exact: same stop
     assert r.stats["success"] and not r.success and not r.usable
+
+
+def test_ipopt_iterations_are_logged_for_progress_displays(caplog):
+    """One INFO record per IPOPT iteration (and its start) on hysteresis_ocp.ocp, the
+    last one at the solution's objective; nothing changes in the result."""
+    import logging
+    cfg = variant(**SMALL)
+    problem = tracking_problem(cfg, 1000, amplitude=20e-6, periods=2)
+    quiet = MultipleShooting(problem).solve()
+    with caplog.at_level(logging.INFO, logger="hysteresis_ocp.ocp"):
+        r = MultipleShooting(problem).solve()
+    records = [x for x in caplog.records if x.name == "hysteresis_ocp.ocp"]
+    assert r.success and len(records) == r.iterations + 1
+    last = records[-1].getMessage()
+    assert "objective" in last and f"{r.cost / problem.cost_scale:.3g}" in last
+    np.testing.assert_array_equal(r.u, quiet.u)

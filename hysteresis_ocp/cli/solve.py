@@ -2,6 +2,8 @@
 sine (direct multiple shooting with IPOPT; optional continuation in the kernel smoothing)."""
 from __future__ import annotations
 
+import contextlib
+import logging
 import sys
 import time
 
@@ -15,6 +17,7 @@ from ..experiment import plots
 from ..ocp.continuation import solve_with_continuation
 from ..ocp.indirect import Indirect
 from ..ocp.problem import tracking_problem
+from ..ocp.progress import LOG
 from .common import add_output_options
 
 HELP = """Optimal open-loop tracking (paper Section 4.2, eqs. 27-28) on the design config:
@@ -58,6 +61,42 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
+@contextlib.contextmanager
+def ipopt_progress(quiet: bool):
+    """A progress bar of IPOPT's iterations (logged by ocp.progress) on stderr, drawn
+    from the first iteration on and only on a terminal (an error before the solve stays
+    one line); yields a function that prints a line above the bar, or None if ``quiet``."""
+    if quiet:
+        yield None
+        return
+    from tqdm import tqdm
+    bars = []
+
+    class Bar(logging.Handler):
+        def emit(self, record):
+            if not bars:
+                bars.append(tqdm(desc="IPOPT", unit="it", leave=False, disable=None))
+            bars[0].set_postfix_str(record.getMessage(), refresh=False)
+            bars[0].update(1)
+
+    def write(line):
+        if bars:
+            bars[0].write(line, file=sys.stdout)
+        else:
+            print(line, flush=True)
+
+    handler, old_level = Bar(), LOG.level
+    LOG.addHandler(handler)
+    LOG.setLevel(logging.INFO)
+    try:
+        yield write
+    finally:
+        LOG.removeHandler(handler)
+        LOG.setLevel(old_level)
+        for bar in bars:
+            bar.close()
+
+
 def run(args) -> int:
     t_start = time.perf_counter()
     cfg = load_config(args.config)
@@ -80,30 +119,34 @@ def run(args) -> int:
     folder = io.ResultFolder(args.out or f"results/solve-{args.freq:g}Hz", args.force)
     amplitude = None if args.amplitude is None else args.amplitude * 1e-6
 
+    say = print           # while the IPOPT bar is shown: its write, above the bar
+
     def progress(width, r):
         if not args.quiet:
-            print(f"  width {width:7.0f} A/m: {r.status}, {r.iterations} iterations, "
-                  f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.3g} %", flush=True)
+            say(f"  width {width:7.0f} A/m: {r.status}, {r.iterations} iterations, "
+                f"{r.solve_s:.1f} s, predicted error {r.percent_rms_error:.3g} %")
 
     def window_progress(j, n, r):
         if not args.quiet:
-            print(f"  window {j + 1}/{n}: {r.status}, {r.iterations} iterations, "
-                  f"{r.solve_s:.1f} s", flush=True)
+            say(f"  window {j + 1}/{n}: {r.status}, {r.iterations} iterations, "
+                f"{r.solve_s:.1f} s")
 
     if indirect:
         from tqdm import tqdm     # imported here: only this method runs long enough to need it
         problem = tracking_problem(cfg, args.freq, amplitude, args.periods, route=route)
         method = Indirect(problem)
-        with tqdm(total=method.max_iter, desc="L-BFGS-B", unit="it", disable=args.quiet,
-                  leave=False) as bar:
+        with tqdm(total=method.max_iter, desc="L-BFGS-B", unit="it", leave=False,
+                  disable=True if args.quiet else None) as bar:    # None: on a terminal
             def iteration(entry):
                 bar.n = entry["iteration"]
                 bar.set_postfix_str(f"projected gradient {entry['projected_gradient']:.2g}")
             r = method.solve(progress=iteration)
         stages, n_variables = [], problem.N
     else:
-        out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress, route,
-                                      window_progress)
+        with ipopt_progress(args.quiet) as write:
+            say = write or print
+            out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress,
+                                          route, window_progress)
         r, stages, problem = out.result, out.stages, out.problem
         n_variables = out.transcription.w0.size if out.transcription else None
     solver = "L-BFGS-B" if indirect else "IPOPT"

@@ -38,6 +38,7 @@ from ..errors import InputError
 from ..plant.protocol import run_drive
 from ..metrics import percent_rms_error
 from .problem import FIELD_SCALE, TrackingProblem
+from .progress import IterationLog
 from .result import OCPResult
 
 
@@ -61,6 +62,7 @@ class MultipleShooting:
                 "shorten it, or solve in windows (--window SAMPLES, ocp.window_samples)")
         self.problem = problem
         self._scale_like = scale_like
+        self._callbacks = []
         t0 = time.perf_counter()
         act = problem.actuator
         self.act, self.m, self.ns = act, act.substeps, act.layout.size
@@ -259,7 +261,8 @@ class MultipleShooting:
             opts["ipopt.max_iter"] = min(ip.max_iter, act.cfg.ocp.gauss_newton_max_iter)
         self._opts = opts
         try:
-            self.solver = ca.nlpsol("tracking", "ipopt", self.nlp, opts)
+            self.solver = ca.nlpsol("tracking", "ipopt", self.nlp,
+                                    self._logged(opts, self.hessian))
         except RuntimeError as exc:
             detail = str(exc).strip().splitlines()[-1]
             raise ConfigError(f"ocp.ipopt.options: IPOPT refused the options ({detail})") from None
@@ -304,9 +307,18 @@ class MultipleShooting:
             parity.append(ca.diagcat(*parts))
         return parity[0] + parity[1]
 
+    def _logged(self, opts: dict, hessian: str) -> dict:
+        """``opts`` with an iteration callback that logs IPOPT's progress (ocp.progress);
+        the callback is kept alive as long as this transcription."""
+        cb = IterationLog(f"iteration_log_{len(self._callbacks)}", f"{hessian} Hessian",
+                          self.w0.size, self.lbg, self.ubg)
+        self._callbacks.append(cb)
+        return {**opts, "iteration_callback": cb}
+
     def _warm_solver(self):
         if not hasattr(self, "_warm"):
-            self._warm = ca.nlpsol("tracking_warm", "ipopt", self.nlp, {**self._opts, **WARM_OPTIONS})
+            self._warm = ca.nlpsol("tracking_warm", "ipopt", self.nlp,
+                                   self._logged({**self._opts, **WARM_OPTIONS}, self.hessian))
         return self._warm
 
     def _exact_solver(self):
@@ -314,7 +326,7 @@ class MultipleShooting:
         if not hasattr(self, "_exact"):
             opts = {**self._opts, **WARM_OPTIONS, "hess_lag": self.hessian_function(True),
                     "ipopt.max_iter": self.act.cfg.ocp.ipopt.max_iter}
-            self._exact = ca.nlpsol("tracking_exact", "ipopt", self.nlp, opts)
+            self._exact = ca.nlpsol("tracking_exact", "ipopt", self.nlp, self._logged(opts, "exact"))
         return self._exact
 
     def solve(self, warm: OCPResult | None = None) -> OCPResult:
