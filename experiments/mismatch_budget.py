@@ -6,11 +6,15 @@ of the rig's parameter offsets set back to the design model's value at a time, t
 with all of them set back (what the sharp kernel, its fine grid and the noise leave),
 then with the noise off as well. The optimal input is solved once per frequency and
 shared by every variant, so the rows differ by the rig only; the first row is Table 3
-itself. Each run is one unit of the sweep machinery (``experiment.sweep.run_unit``),
-whose files are kept under the output folder (variant<k>/<case>/).
+itself. ``--experiment`` takes another experiment file's design, gains and noise instead
+(its cases from 500 Hz up), e.g. experiments/table3_fine_design.yaml. Each run is one
+unit of the sweep machinery (``experiment.sweep.run_unit``), whose files are kept under
+the output folder (variant<k>/<case>/).
 
-Run:  python experiments/mismatch_budget.py [--out results/mismatch_budget]
-      (about 10 minutes on one core; prints a Markdown table, writes budget.csv/.md)
+Run:  python experiments/mismatch_budget.py [--experiment experiments/table3.yaml]
+                                            [--out results/mismatch_budget]
+      (3.7 minutes on one core for table3.yaml; prints a Markdown table, writes
+      budget.csv and budget.md)
 """
 from __future__ import annotations
 
@@ -68,20 +72,24 @@ def offsets() -> dict[str, tuple]:
 
 def main():
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--experiment", default=str(TABLE3),
+                   help="the experiment whose design, gains and noise are used (default "
+                        "table3.yaml; e.g. table3_fine_design.yaml)")
     a.add_argument("--out", default="results/mismatch_budget")
     a.add_argument("--force", action="store_true", help="write into a non-empty --out")
     args = a.parse_args()
     out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.force:
         sys.exit(f"mismatch_budget: --out {out}: not empty; choose another or add --force")
-    base = read_yaml(TABLE3)
+    source = Path(args.experiment).resolve()
+    base = read_yaml(source)
     base["cases"] = [c for c in base["cases"] if c["frequency_Hz"] in FREQS]
     base["controllers"] = ["open_loop", "hybrid"]
     offs = offsets()
     all_back = {}
     for path, (_, design_value) in offs.items():
         all_back = deep_merge(all_back, nested(path, design_value))
-    variants = [("rig (Table 3)", {})]
+    variants = [("rig as in the experiment", {})]
     variants += [(f"{p} {rv:g} -> {dv:g}", nested(p, dv)) for p, (rv, dv) in offs.items()]
     variants += [("all offsets back", all_back),
                  ("all offsets back, no noise", deep_merge(all_back, nested(
@@ -90,10 +98,10 @@ def main():
     rows = []
     for k, (label, override) in enumerate(variants):
         spec = {**base, "name": f"budget{k}", "plant_overrides": override}
-        exp = Experiment(ExperimentSpec.model_validate(spec), TABLE3)
+        exp = Experiment(ExperimentSpec.model_validate(spec), source)
         row = {"variant": label}
         for unit in exp.units:
-            rec = run_unit(spec, str(TABLE3), unit, str(out / f"variant{k}" / unit["id"]),
+            rec = run_unit(spec, str(source), unit, str(out / f"variant{k}" / unit["id"]),
                            shared.setdefault(unit["frequency_Hz"], {}))
             if rec["status"] != "done":
                 sys.exit(f"mismatch_budget: {label}, {unit['id']}: {rec.get('reason')}")
