@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 
 from hysteresis_ocp.config import load_config
-from hysteresis_ocp.config.loader import deep_merge, read_yaml
+from hysteresis_ocp.config.loader import ConfigError, deep_merge, read_yaml
 from hysteresis_ocp.experiment.sweep import Experiment, ExperimentSpec, run_unit
 
 HERE = Path(__file__).resolve().parent
@@ -83,6 +83,9 @@ def main():
         sys.exit(f"mismatch_budget: --out {out}: not empty; choose another or add --force")
     source = Path(args.experiment).resolve()
     base = read_yaml(source)
+    if (source.parent / base.get("plant", "")).resolve() != RIG.resolve():
+        sys.exit(f"mismatch_budget: {source.name}: its plant must be {RIG.name}, whose "
+                 "offsets this script sets back")
     base["cases"] = [c for c in base["cases"] if c["frequency_Hz"] in FREQS]
     base["controllers"] = ["open_loop", "hybrid"]
     offs = offsets()
@@ -122,4 +125,7 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except ConfigError as err:           # a missing or malformed experiment file: one line
+        sys.exit(f"mismatch_budget: {err}")
