@@ -22,10 +22,8 @@ import sys
 import tempfile
 import time
 
-import yaml
-
 from hysteresis_ocp.config import load_config, validate_config
-from hysteresis_ocp.config.loader import deep_merge
+from hysteresis_ocp.config.loader import deep_merge, parse_yaml
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.ocp.windows import solve_in_windows, solve_tracking
 
@@ -55,7 +53,7 @@ def main():
     cfg = load_config(args.config)
     for item in args.set:
         key, _, value = item.partition("=")
-        override = yaml.safe_load(value)
+        override = parse_yaml(value, f"--set {item}")
         for part in reversed(key.split(".")):
             override = {part: override}
         cfg = validate_config(deep_merge(cfg.model_dump(), override), f"--set {item}")

@@ -124,6 +124,15 @@ def test_yaml_numbers_and_lookalikes(tmp_path):
     assert msg.startswith("c.yaml: material.tau_s:") and "number" in msg
 
 
+def test_yaml_text_is_read_as_files_are():
+    """parse_yaml (the benchmarks' --set KEY=VALUE): the same numbers, the same errors."""
+    from hysteresis_ocp.config.loader import ConfigError, parse_yaml
+    assert parse_yaml("{mumps_pivtol: 1e-4, print_timing_statistics: 'yes'}") == {
+        "mumps_pivtol": 1e-4, "print_timing_statistics": "yes"}
+    with pytest.raises(ConfigError, match="--set x: line 1 not valid YAML"):
+        parse_yaml("{a: 1, a: 2}", "--set x")
+
+
 def test_extends_an_empty_file_is_reported(tmp_path):
     (tmp_path / "empty.yaml").write_text("")
     (tmp_path / "c.yaml").write_text("extends: empty.yaml\nname: x\n")

@@ -62,12 +62,18 @@ def read_yaml(path: str | Path) -> Any:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a text file (a YAML config is text)") from None
+    return parse_yaml(text, str(path))
+
+
+def parse_yaml(text: str, source: str = "<text>") -> Any:
+    """YAML text read as config files are: numbers such as 1e-4 are numbers (YAML 1.2;
+    PyYAML's 1.1 rules make them strings), a key twice in a mapping is an error."""
     try:
         return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark else ""
-        raise ConfigError(f"{path}:{where} not valid YAML ({getattr(exc, 'problem', exc)})") from None
+        raise ConfigError(f"{source}:{where} not valid YAML ({getattr(exc, 'problem', exc)})") from None
 
 
 def format_validation_error(source: str, err: ValidationError) -> str:
