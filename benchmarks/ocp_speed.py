@@ -23,7 +23,7 @@ import tempfile
 import time
 
 from hysteresis_ocp.config import load_config, validate_config
-from hysteresis_ocp.config.loader import deep_merge, parse_yaml
+from hysteresis_ocp.config.loader import at_key_path, deep_merge, parse_yaml
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.ocp.windows import solve_in_windows, solve_tracking
 
@@ -53,9 +53,7 @@ def main():
     cfg = load_config(args.config)
     for item in args.set:
         key, _, value = item.partition("=")
-        override = parse_yaml(value, f"--set {item}")
-        for part in reversed(key.split(".")):
-            override = {part: override}
+        override = at_key_path(key, parse_yaml(value, f"--set {item}"))
         cfg = validate_config(deep_merge(cfg.model_dump(), override), f"--set {item}")
     cases = PAPER if args.freqs is None else [
         c for c in PAPER if c[0] in {float(f) for f in args.freqs.split(",")}]

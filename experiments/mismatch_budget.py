@@ -24,7 +24,8 @@ import sys
 from pathlib import Path
 
 from hysteresis_ocp.config import load_config
-from hysteresis_ocp.config.loader import ConfigError, deep_merge, read_yaml
+from hysteresis_ocp.config.loader import ConfigError, at_key_path, deep_merge, read_yaml
+from hysteresis_ocp.fit.params import get_value
 from hysteresis_ocp.experiment.sweep import Experiment, ExperimentSpec, run_unit
 
 HERE = Path(__file__).resolve().parent
@@ -47,26 +48,17 @@ def leaves(data: dict, prefix: str = "") -> dict:
     return out
 
 
-def nested(path: str, value) -> dict:
-    node = value
-    for part in reversed(path.split(".")):
-        node = {part: node}
-    return node
-
-
 def offsets() -> dict[str, tuple]:
     """key path -> (rig value, design value), for the rig file's own keys that differ."""
     own = {k: v for k, v in read_yaml(RIG).items() if k not in ("extends", "name", "description")}
-    design = load_config(RIG.parent / "oty77-rod.yaml").model_dump()
+    design = load_config(RIG.parent / "oty77-rod.yaml")
     out = {}
     for path, value in leaves(own).items():
-        if path in NOT_OFFSETS:
+        if path in NOT_OFFSETS or isinstance(value, str):     # a density's type: the same
             continue
-        node = design
-        for part in path.split("."):
-            node = node[part]
-        if node != value:
-            out[path] = (value, node)
+        design_value = get_value(design, path)
+        if design_value != value:
+            out[path] = (value, design_value)
     return out
 
 
@@ -91,11 +83,11 @@ def main():
     offs = offsets()
     all_back = {}
     for path, (_, design_value) in offs.items():
-        all_back = deep_merge(all_back, nested(path, design_value))
+        all_back = deep_merge(all_back, at_key_path(path, design_value))
     variants = [("rig as in the experiment", {})]
-    variants += [(f"{p} {rv:g} -> {dv:g}", nested(p, dv)) for p, (rv, dv) in offs.items()]
+    variants += [(f"{p} {rv:g} -> {dv:g}", at_key_path(p, dv)) for p, (rv, dv) in offs.items()]
     variants += [("all offsets back", all_back),
-                 ("all offsets back, no noise", deep_merge(all_back, nested(
+                 ("all offsets back, no noise", deep_merge(all_back, at_key_path(
                      "rig.noise", {"displacement_V_rms": 0.0, "current_V_rms": 0.0})))]
     shared = {}                                    # one solve per frequency for all rows
     rows = []

@@ -65,9 +65,9 @@ def add_parser(sub) -> None:
 def ipopt_progress(quiet: bool):
     """A progress bar of IPOPT's iterations (logged by ocp.progress) on stderr, drawn
     from the first iteration on and only on a terminal (an error before the solve stays
-    one line); yields a function that prints a line above the bar, or None if ``quiet``."""
+    one line); yields the function that prints a line (above the bar while it is shown)."""
     if quiet:
-        yield None
+        yield print
         return
     from tqdm import tqdm
     bars = []
@@ -119,7 +119,7 @@ def run(args) -> int:
     folder = io.ResultFolder(args.out or f"results/solve-{args.freq:g}Hz", args.force)
     amplitude = None if args.amplitude is None else args.amplitude * 1e-6
 
-    say = print           # while the IPOPT bar is shown: its write, above the bar
+    say = print           # replaced by ipopt_progress's writer while the IPOPT bar may show
 
     def progress(width, r):
         if not args.quiet:
@@ -143,8 +143,7 @@ def run(args) -> int:
             r = method.solve(progress=iteration)
         stages, n_variables = [], problem.N
     else:
-        with ipopt_progress(args.quiet) as write:
-            say = write or print
+        with ipopt_progress(args.quiet) as say:
             out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress,
                                           route, window_progress)
         r, stages, problem = out.result, out.stages, out.problem

@@ -138,6 +138,14 @@ def read_config_data(path: Path, _seen=()) -> dict:
     return deep_merge(base_data, data)
 
 
+def at_key_path(path: str, value: Any) -> dict:
+    """``value`` at a dotted key path, as an override: "ocp.ipopt.tol" -> {ocp: {ipopt:
+    {tol: value}}}."""
+    for part in reversed(path.split(".")):
+        value = {part: value}
+    return value
+
+
 def deep_merge(base: dict, over: dict) -> dict:
     """base with over's keys replacing or (for mappings) merging into base's. A mapping
     whose ``type`` differs from the base's (a density of another kind) replaces it."""

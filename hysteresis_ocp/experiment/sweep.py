@@ -27,8 +27,8 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from ..config.loader import (ConfigError, deep_merge, format_validation_error, read_config_data,
-                             read_yaml, resolve_config_path, validate_config)
+from ..config.loader import (ConfigError, at_key_path, deep_merge, format_validation_error,
+                             read_config_data, read_yaml, resolve_config_path, validate_config)
 from ..config.schema import ActuatorConfig
 from ..control.closed_loop import CONTROLLERS, ClosedLoop
 from ..control.pi import PIGains
@@ -186,12 +186,9 @@ class Experiment:
         path = resolve_config_path(path if path.exists() else name)
         data = deep_merge(read_config_data(path), getattr(s, f"{which}_overrides"))
         for key, value in unit["values"].items():
-            head, *rest = key.split(".")
+            head, _, rest = key.partition(".")
             if head == which:
-                node = value
-                for part in reversed(rest):
-                    node = {part: node}
-                data = deep_merge(data, node)
+                data = deep_merge(data, at_key_path(rest, value))
         return validate_config(data, f"{self.source}: {which} ({path.name}"
                                f"{', ' + unit['id'] if unit['values'] else ''})")
 
