@@ -26,6 +26,7 @@ structure:
   rod:
     youngs_modulus_Pa: 29.0e9   # -3 %: Delta-E effect with preload and bias
     damping_Pa_s: 2.0e5         # -13 %: modal damping is poorly identified
+    modes: null                 # the rig keeps all 40 finite-element states
 
 rig:
   amplifier: {gain_V_per_V: 16.8, bandwidth_Hz: 18000}   # -1.2 % gain setting, -10 % corner

@@ -18,3 +18,4 @@ structure:
     tip_damping_N_s_per_m: 0.0
     tip_mass_kg: 0.013          # Table 2's effective mass as the load at the tip
     n_elements: 20
+    modes: 2                    # the 2 lowest modes + static shape: 6 states, not 40 (docs/model.md)

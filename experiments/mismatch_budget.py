@@ -3,8 +3,8 @@
 Table 3's cases at 500 Hz and up (experiments/table3.yaml: design model oty77-rod.yaml,
 rig oty77-rig.yaml, the same PI gains, noise and error measure) are run again with one
 of the rig's parameter offsets set back to the design model's value at a time, then
-with all of them set back (what the sharp kernel, its fine grid and the noise leave),
-then with the noise off as well. The optimal input is solved once per frequency and
+with all of them set back (what the sharp kernel, its fine grid, the unreduced rod and
+the noise leave), then with the noise off as well. The optimal input is solved once per frequency and
 shared by every variant, so the rows differ by the rig only; the first row is Table 3
 itself. ``--experiment`` takes another experiment file's design, gains and noise instead
 (its cases from 500 Hz up), e.g. experiments/table3_fine_design.yaml. Each run is one
@@ -32,8 +32,10 @@ HERE = Path(__file__).resolve().parent
 TABLE3 = HERE / "table3.yaml"
 RIG = HERE.parent / "configs" / "oty77-rig.yaml"
 FREQS = (500, 700, 1000)
-# the rig's keys that are not calibration offsets: the kernel, its grid and the noise
-NOT_OFFSETS = ("material.smoothing_width_A_per_m", "material.grid", "rig.noise")
+# the rig's keys that are not calibration offsets: the kernel, its grid, the rod's full
+# set of finite-element states and the noise
+NOT_OFFSETS = ("material.smoothing_width_A_per_m", "material.grid", "structure.rod.modes",
+               "rig.noise")
 
 
 def leaves(data: dict, prefix: str = "") -> dict:

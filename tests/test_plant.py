@@ -108,8 +108,11 @@ def test_hysteretic_plant_converges_under_substep_refinement():
     assert errs[0] < 0.01 * np.ptp(ref)
 
 
+FULL_ROD = {"structure": {"rod": {"modes": None}}}      # every finite-element state
+
+
 def test_rod_first_mode_near_4kHz_and_mesh_converged():
-    cfg = variant("oty77-rod.yaml")
+    cfg = variant("oty77-rod.yaml", **FULL_ROD)
     ss = structure_state_space(cfg)
     assert 3.8e3 <= first_mode_Hz(ss) <= 4.3e3
     f = np.linspace(500, 8000, 751)
@@ -122,7 +125,7 @@ def test_rod_first_mode_near_4kHz_and_mesh_converged():
 
 
 def test_rod_statics_match_a_clamped_bar():
-    cfg = variant("oty77-rod.yaml")
+    cfg = variant("oty77-rod.yaml", **FULL_ROD)
     rod = cfg.structure.rod
     ss = structure_state_space(cfg)
     assert static_compliance(ss) == pytest.approx(
@@ -131,6 +134,26 @@ def test_rod_statics_match_a_clamped_bar():
     bare = rod.model_copy(update={"tip_mass_kg": 0.0, "damping_Pa_s": 0.0, "n_elements": 80})
     c = np.sqrt(rod.youngs_modulus_Pa / rod.density_kg_per_m3)
     assert first_mode_Hz(rod_state_space(bare, 0.1, 1.27e-4)) == pytest.approx(c / 0.4, rel=1e-3)
+
+
+def test_reduced_rod_converges_to_the_finite_element_rod():
+    """The design model's reduction (structure.rod.modes): exact statics and first mode,
+    frequency response converging to the full FE rod's as modes are added."""
+    full = structure_state_space(variant("oty77-rod.yaml", **FULL_ROD))
+    f = np.linspace(0.0, 5e3, 501)                      # up to the rig's Nyquist frequency
+    G = full.frequency_response(f)
+    errs = []
+    for m in (1, 2, 3, 4):
+        red = structure_state_space(variant("oty77-rod.yaml",
+                                            structure={"rod": {"modes": m}}))
+        assert red.n == 2 * (m + 1)
+        assert static_compliance(red) == pytest.approx(static_compliance(full), rel=1e-12)
+        assert first_mode_Hz(red) == pytest.approx(first_mode_Hz(full), rel=1e-12)
+        errs.append(np.max(np.abs(red.frequency_response(f) / G - 1)))
+    print(f"\nreduced rod, 0-5 kHz, max relative error for 1-4 modes: "
+          f"{[f'{e:.1e}' for e in errs]}")
+    assert all(a > 5 * b for a, b in zip(errs, errs[1:]))
+    assert errs[1] < 1e-4                               # the design model's 2 modes
 
 
 def test_rod_plant_simulates(default_cfg):

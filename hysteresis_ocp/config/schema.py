@@ -126,6 +126,17 @@ class Rod(Section):
     tip_damping_N_s_per_m: NonNeg = Field(description="c_L in (13)")
     tip_mass_kg: NonNeg = Field(description="m_L in (13)")
     n_elements: int = Field(ge=1, le=200)
+    modes: Optional[int] = Field(
+        None, ge=1, description="keep the rod's lowest `modes` vibration modes and its static "
+        "shape under a tip force (a Galerkin reduction, exact at 0 Hz); null: all "
+        "2 n_elements finite-element states")
+
+    @model_validator(mode="after")
+    def _check_modes(self):
+        if self.modes is not None and self.modes >= self.n_elements:
+            raise ValueError(f"modes must be below n_elements ({self.n_elements}), "
+                             f"not {self.modes}; null keeps the full rod")
+        return self
 
 
 class Structure(Section):

@@ -75,15 +75,34 @@ def rod_matrices(p: Rod, length: float, area: float):
 
 
 def rod_state_space(p: Rod, length: float, area: float) -> StateSpace:
-    """State [w_1..w_n, w_1'..w_n'], input tip force, output tip displacement w(l)."""
+    """State [w, w'] of the nodal (or, with ``p.modes``, the reduced) coordinates w; input
+    tip force, output tip displacement w(l)."""
     M, C, K = rod_matrices(p, length, area)
+    tip = np.zeros((M.shape[0], 1))
+    tip[-1] = 1.0
+    if p.modes is not None:
+        V = reduced_basis(M, K, tip, p.modes)
+        M, C, K, tip = V.T @ M @ V, V.T @ C @ V, V.T @ K @ V, V.T @ tip
     n = M.shape[0]
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
-    tip = np.zeros((n, 1))
-    tip[-1] = 1.0
     B = np.vstack([np.zeros((n, 1)), Minv @ tip])
     return StateSpace(A, B, np.hstack([tip.T, np.zeros((1, n))]))
+
+
+def reduced_basis(M, K, tip, modes: int) -> np.ndarray:
+    """Orthonormal basis of the ``modes`` lowest undamped modes of (M, K) and the static
+    shape K^-1 tip (columns, nodal coordinates).
+
+    Projecting the rod on it keeps the lowest modes and, since the static shape is in the
+    basis, the exact static compliance; what the dropped modes add between 0 Hz and
+    their frequencies is their residual flexibility's dynamics, small below the first
+    dropped mode (docs/model.md, "Distributed rod")."""
+    import scipy.linalg   # here, not at the top: see foh_discretize
+
+    _, shapes = scipy.linalg.eigh(K, M, subset_by_index=[0, modes - 1])
+    Q, _ = np.linalg.qr(np.hstack([shapes, np.linalg.solve(K, tip)]))
+    return Q
 
 
 def structure_state_space(cfg: ActuatorConfig) -> StateSpace:
