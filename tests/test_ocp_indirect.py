@@ -70,7 +70,9 @@ def test_indirect_and_direct_agree(freq):
     problem = tracking_problem(cfg, freq, amplitude=20e-6, periods=1,
                                actuator=Actuator(cfg, quantize=False), route="field")
     direct = MultipleShooting(problem).solve()
-    indirect = Indirect(problem).solve()
+    # the reduced problem is ill-conditioned: at the default gradient tolerance (1e-9) the
+    # 100 Hz answer is 2e-6 from the optimum in cost, at 1e-10 7e-9 (session 8)
+    indirect = Indirect(problem, tol=1e-10).solve()
     assert direct.success, direct.status
     assert indirect.success, indirect.status
     assert indirect.iterations == len(indirect.stats["history"]) - 1     # and the start

@@ -197,9 +197,7 @@ class MultipleShooting:
         C_full = np.zeros((1, ns))
         C_full[0, act.layout.z] = p.C_out
         C_full = ca.sparsify(ca.DM(C_full))      # structural zeros: a sparse cost Hessian
-        r_full = np.nan_to_num(p.reference_full[1:]) + p.y_offset
-        mask = ca.DM(p.tracked[1:].astype(float)).T       # no tracking over the lead-in
-        e = (ca.mtimes(C_full, S) - ca.DM(r_full).T) * mask
+        e = p.tracking_errors(ca.mtimes(C_full, S))
         J = p.cost(e, U)
         self.J_scale = p.cost_scale
         f = J / self.J_scale

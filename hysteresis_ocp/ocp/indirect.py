@@ -8,11 +8,13 @@ follows by ``Actuator.substep_given_current``; the DAC voltage u_k is the sample
 coil voltage (32) over the amplifier gain. Eliminating the direct solver's equality
 constraints leaves exactly this reduced cost J(H) (27).
 
-* Forward sweep: one step function (s~_k, H_k) -> (s~_k+1, stage cost) with the state
-  augmented by the previous DAC voltage (for the Rd term), run with ``mapaccum``.
-* Backward sweep (the discrete form of (29)-(30)): lam_k = dF/ds^T lam_k+1 + dl/ds and
-  g_k = dF/dH^T lam_k+1 + dl/dH, one reverse-mode CasADi gradient of
-  lam_k+1' F + l per sample, run backwards with ``mapaccum``. ``adjoint="consistent"``
+* Forward sweep: one step function (s_k, H_k) -> (s_k+1, u_k, y_k+1), the next state,
+  the sample's DAC voltage and the tracked output, run with ``mapaccum``; the cost is
+  ``TrackingProblem.cost`` of the errors and voltages, the direct solver's own.
+* Backward sweep (the discrete form of (29)-(30)): with a_k = dJ/dy_k+1 and b_k = dJ/du_k
+  of that cost, lam_k = dF/ds^T lam_k+1 + d(a_k y_k+1 + b_k u_k)/ds and
+  g_k = dF/dH^T lam_k+1 + d(a_k y_k+1 + b_k u_k)/dH, one reverse-mode CasADi gradient of
+  lam_k+1' F + a_k y_k+1 + b_k u_k per sample, run backwards with ``mapaccum``. ``adjoint="consistent"``
   carries co-states for every state, moment fractions included: the exact gradient of
   J. ``adjoint="paper"`` drops the fractions' co-states (their rows of lam set to 0 at
   every sample): B(u) is then a static nonlinearity of the present field, as in (29)-(31),
@@ -70,26 +72,23 @@ class Indirect:
         self.max_iter, self.tol, self.rel_tol = max_iter, tol, rel_tol
         act = self.act = problem.actuator
         self.m, self.ns = act.substeps, act.layout.size
-        self.n_aug = self.ns + 1                 # state and the previous DAC voltage
-        self._params = self._stage_parameters()
         self._step = self._step_function()
         self._forward = self._step.mapaccum("indirect_forward", problem.N)
         self._backward = {a: self._adjoint_function(a).mapaccum(f"indirect_backward_{a}",
                                                                 problem.N)
                           for a in ADJOINTS}
+        self._cost = self._cost_function()
         self.J_scale = problem.cost_scale
         self.build_s = time.perf_counter() - t0
 
     # --- model -----------------------------------------------------------------------
     def _step_function(self) -> ca.Function:
-        """(s~, H, p) -> (s~_next, l): one sample of the field route and its stage cost.
-
-        s~ = (plant state, DAC voltage of the previous sample); H the end-of-sample field
-        (A/m); p = (reference + offset at the sample's end (m), Q weight there (0 over the
-        lead-in), Rd weight (0 at the first sample), terminal weight P (last sample))."""
-        act, L, p, m = self.act, self.act.layout, self.problem, self.m
-        sa, H, par = ca.MX.sym("s", self.n_aug), ca.MX.sym("H"), ca.MX.sym("p", 4)
-        s, u_prev = sa[:self.ns], sa[self.ns]
+        """(s, H) -> (s_next, u, y): one sample of the field route from plant state s with
+        the end-of-sample field H (A/m): the next state, the sample's DAC voltage (V) and
+        the tracked output at the sample's end (m)."""
+        act, L, m = self.act, self.act.layout, self.m
+        s0, H = ca.MX.sym("s", self.ns), ca.MX.sym("H")
+        s = s0
         H0 = act.coil.field(s[L.i])
         v_coil = 0
         for j in range(m):
@@ -98,49 +97,47 @@ class Indirect:
             s, _ = act.substep_given_current(s, Hj, M_hem)
             v_coil += s[L.v_amp] / m          # (32), this substep's share
         u = v_coil / act.cfg.rig.amplifier.gain_V_per_V
-        e = ca.mtimes(ca.DM(np.atleast_2d(p.C_out)), s[L.z]) - par[0]
-        l = (0.5 * p.dt * (par[1] * e ** 2 + p.R * u ** 2 + par[2] * (u - u_prev) ** 2)
-             + 0.5 * par[3] * e ** 2)
-        f = ca.Function("indirect_step", [sa, H, par], [ca.vertcat(s, u), l])
-        return f.expand()
+        y = ca.mtimes(ca.DM(np.atleast_2d(self.problem.C_out)), s[L.z])
+        return ca.Function("indirect_step", [s0, H], [s, u, y]).expand()
+
+    def _cost_function(self) -> ca.Function:
+        """(e, u) -> (J, dJ/de, dJ/du) of the problem's cost for N errors and voltages."""
+        N = self.problem.N
+        e, u = ca.SX.sym("e", N), ca.SX.sym("u", N)
+        J = self.problem.cost(e, u)
+        return ca.Function("indirect_cost", [e, u], [J, ca.gradient(J, e), ca.gradient(J, u)])
 
     def _adjoint_function(self, adjoint: str) -> ca.Function:
-        """(lam_next, s~, H, p) -> (lam, g): one sample of the backward sweep, from
-        CasADi's reverse mode of lam_next' F + l; ``adjoint="paper"`` zeroes the rows of
-        the moment fractions in lam."""
-        sa, H = ca.SX.sym("s", self.n_aug), ca.SX.sym("H")
-        par, lam_next = ca.SX.sym("p", 4), ca.SX.sym("lam", self.n_aug)
-        s_next, l = self._step(sa, H, par)
-        phi = ca.dot(lam_next, s_next) + l
-        lam = ca.gradient(phi, sa)
+        """(lam_next, s, H, a, b) -> (lam, g): one sample of the backward sweep, from
+        CasADi's reverse mode of lam_next' F + a y + b u; ``adjoint="paper"`` zeroes the
+        rows of the moment fractions in lam."""
+        s, H = ca.SX.sym("s", self.ns), ca.SX.sym("H")
+        a, b, lam_next = ca.SX.sym("a"), ca.SX.sym("b"), ca.SX.sym("lam", self.ns)
+        s_next, u, y = self._step(s, H)
+        phi = ca.dot(lam_next, s_next) + a * y + b * u
+        lam = ca.gradient(phi, s)
         if adjoint == "paper":
-            keep = np.ones(self.n_aug)
+            keep = np.ones(self.ns)
             keep[self.act.layout.x] = 0.0
             lam = lam * ca.DM(keep)
-        return ca.Function(f"indirect_adjoint_{adjoint}", [lam_next, sa, H, par],
+        return ca.Function(f"indirect_adjoint_{adjoint}", [lam_next, s, H, a, b],
                            [lam, ca.gradient(phi, H)])
 
-    def _stage_parameters(self) -> np.ndarray:
-        """The per-sample parameters p (4 x N) of the step function."""
-        p = self.problem
-        r = np.nan_to_num(p.reference_full[1:]) + p.y_offset
-        q = p.Q * p.tracked[1:]
-        rd = np.full(p.N, p.Rd)
-        rd[0] = 0.0
-        pw = np.zeros(p.N)
-        pw[-1] = p.P * p.tracked[-1]
-        return np.vstack([r, q, rd, pw])
-
     # --- reduced cost ------------------------------------------------------------------
-    def _s0(self) -> np.ndarray:
-        return np.append(self.problem.prepared.state, 0.0)
+    def _sweep(self, H):
+        """Forward sweep: (states at samples 0..N (ns x N+1), DAC voltages (N), errors (N),
+        cost J and its derivatives by the errors and by the voltages)."""
+        s0 = self.problem.prepared.state
+        S, u, y = (np.array(v) for v in self._forward(s0, np.reshape(H, (1, -1))))
+        u, e = u.ravel(), self.problem.tracking_errors(y.ravel())
+        J, dJ_de, dJ_du = (np.array(v).ravel() for v in self._cost(e, u))
+        return np.hstack([s0[:, None], S]), u, float(J[0]), dJ_de, dJ_du
 
     def simulate(self, H) -> tuple[np.ndarray, np.ndarray, float]:
-        """(states s~ at samples 0..N (n_aug x N+1), DAC voltages (N), cost J) for
-        end-of-sample fields H (A/m, N values)."""
-        S, l = self._forward(self._s0(), np.reshape(H, (1, -1)), self._params)
-        S = np.hstack([self._s0()[:, None], np.array(S)])
-        return S, S[self.ns, 1:], float(np.sum(np.array(l)))
+        """(states at samples 0..N (ns x N+1), DAC voltages (N), cost J) for end-of-sample
+        fields H (A/m, N values)."""
+        S, u, J, _, _ = self._sweep(H)
+        return S, u, J
 
     def cost(self, H) -> float:
         """The reduced cost J(H) (27) of end-of-sample fields H (A/m)."""
@@ -149,12 +146,13 @@ class Indirect:
     def gradient(self, H, adjoint: str | None = None) -> tuple[float, np.ndarray]:
         """(J, dJ/dH) at fields H (A/m), dJ/dH in cost units per A/m, by a forward and a
         backward sweep; ``adjoint`` overrides the solver's variant."""
-        S, _, J = self.simulate(H)
+        S, _, J, dJ_de, dJ_du = self._sweep(H)
         N = self.problem.N
+        dJ_dy = dJ_de * self.problem.tracked[1:]          # e = (y - r) over the tracked samples
         back = self._backward[adjoint or self.adjoint]
         rev = slice(None, None, -1)
-        _, g = back(np.zeros(self.n_aug), S[:, :N][:, rev], np.reshape(H, (1, -1))[:, rev],
-                    self._params[:, rev])
+        _, g = back(np.zeros(self.ns), S[:, :N][:, rev], np.reshape(H, (1, -1))[:, rev],
+                    dJ_dy[None, rev], dJ_du[None, rev])
         return J, np.array(g).ravel()[rev]
 
     # --- solve -------------------------------------------------------------------------
