@@ -7,7 +7,8 @@ virtual rig of the experiments (configs/oty77-rig.yaml: distributed rod, sharp k
 24 x 96), one second of a 300 Hz, 1 V DAC sine at the 10 kHz rig rate after the
 magnetization half cycle. Prints the build time (CasADi graph and C compilation, or
 loading the cached library) and the half cycle's time separately from the simulation
-time. Target of issue 2: real-time factor >= 100 on the default grid.
+time, and first the time of one kernel evaluation, the unit of all of it. Target of
+issue 2: real-time factor >= 100 on the default grid.
 """
 from __future__ import annotations
 
@@ -42,10 +43,39 @@ def measure(cfg, seconds: float) -> dict:
             "wall_s": wall, "us_per_sample": 1e6 * wall / n, "real_time_factor": seconds / wall}
 
 
+def kernel_ns(cfg, n: int = 25600, repeats: int = 30) -> float:
+    """Time of one HEM kernel evaluation (fraction, magnetization and dM/dH, compiled as
+    the simulator's are), ns: the best of ``repeats`` calls over n kernels of the
+    config's grid at fields spread over 20-60 kA/m."""
+    import casadi as ca
+
+    from hysteresis_ocp.codegen import compile_function
+
+    hem = Actuator(cfg).hem
+    f = hem.kernel_function.map(n)
+    args = f.mx_in()
+    run = compile_function(ca.Function("kernel_speed", args, f.call(args)))
+    rng = np.random.default_rng(0)
+    reps = -(-n // hem.n)
+    values = [rng.uniform(0, 1, n), rng.uniform(20e3, 60e3, n),
+              np.tile(np.ravel(hem.HI), reps)[:n], np.tile(np.ravel(hem.Hc), reps)[:n],
+              np.full(n, 1 / (cfg.rig.sample_rate_Hz * cfg.numerics.substeps))]
+    dm = [ca.DM(v[None, :]) for v in values]
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run(*dm)
+        best = min(best, time.perf_counter() - t0)
+    return 1e9 * best / n
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=1.0)
     args = p.parse_args()
+    cfg = load_config("oty77.yaml")
+    print(f"one HEM kernel evaluation (value and dM/dH, compiled), default config: "
+          f"{kernel_ns(cfg):.0f} ns")
     base = read_config_data(resolve_config_path("oty77.yaml"))
     grids = {"default 8x32": load_config("oty77.yaml"),
              "fine 16x64": validate_config(deep_merge(
