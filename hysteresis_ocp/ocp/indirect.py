@@ -101,11 +101,12 @@ class Indirect:
         return ca.Function("indirect_step", [s0, H], [s, u, y]).expand()
 
     def _cost_function(self) -> ca.Function:
-        """(e, u) -> (J, dJ/de, dJ/du) of the problem's cost for N errors and voltages."""
-        N = self.problem.N
-        e, u = ca.SX.sym("e", N), ca.SX.sym("u", N)
-        J = self.problem.cost(e, u)
-        return ca.Function("indirect_cost", [e, u], [J, ca.gradient(J, e), ca.gradient(J, u)])
+        """(y, u) -> (J, dJ/dy, dJ/du): the problem's cost of N tracked outputs (m) and
+        DAC voltages (V), and its gradients."""
+        N, p = self.problem.N, self.problem
+        y, u = ca.SX.sym("y", N), ca.SX.sym("u", N)
+        J = p.cost(p.tracking_errors(y), u)
+        return ca.Function("indirect_cost", [y, u], [J, ca.gradient(J, y), ca.gradient(J, u)])
 
     def _adjoint_function(self, adjoint: str) -> ca.Function:
         """(lam_next, s, H, a, b) -> (lam, g): one sample of the backward sweep, from
@@ -125,13 +126,13 @@ class Indirect:
 
     # --- reduced cost ------------------------------------------------------------------
     def _sweep(self, H):
-        """Forward sweep: (states at samples 0..N (ns x N+1), DAC voltages (N), errors (N),
-        cost J and its derivatives by the errors and by the voltages)."""
+        """Forward sweep: (states at samples 0..N (ns x N+1), DAC voltages (N), cost J and
+        its gradients by the tracked outputs and by the voltages)."""
         s0 = self.problem.prepared.state
         S, u, y = (np.array(v) for v in self._forward(s0, np.reshape(H, (1, -1))))
-        u, e = u.ravel(), self.problem.tracking_errors(y.ravel())
-        J, dJ_de, dJ_du = (np.array(v).ravel() for v in self._cost(e, u))
-        return np.hstack([s0[:, None], S]), u, float(J[0]), dJ_de, dJ_du
+        u = u.ravel()
+        J, dJ_dy, dJ_du = (np.array(v).ravel() for v in self._cost(y.ravel(), u))
+        return np.hstack([s0[:, None], S]), u, float(J[0]), dJ_dy, dJ_du
 
     def simulate(self, H) -> tuple[np.ndarray, np.ndarray, float]:
         """(states at samples 0..N (ns x N+1), DAC voltages (N), cost J) for end-of-sample
@@ -146,9 +147,8 @@ class Indirect:
     def gradient(self, H, adjoint: str | None = None) -> tuple[float, np.ndarray]:
         """(J, dJ/dH) at fields H (A/m), dJ/dH in cost units per A/m, by a forward and a
         backward sweep; ``adjoint`` overrides the solver's variant."""
-        S, _, J, dJ_de, dJ_du = self._sweep(H)
+        S, _, J, dJ_dy, dJ_du = self._sweep(H)
         N = self.problem.N
-        dJ_dy = dJ_de * self.problem.tracked[1:]          # e = (y - r) over the tracked samples
         back = self._backward[adjoint or self.adjoint]
         rev = slice(None, None, -1)
         _, g = back(np.zeros(self.ns), S[:, :N][:, rev], np.reshape(H, (1, -1))[:, rev],

@@ -90,13 +90,12 @@ class TrackingProblem:
         return np.arange(self.N + 1) >= self.lead_in
 
     def tracking_errors(self, y):
-        """e in (27) at samples 1..N: the tracked output y there (m; a CasADi row or numpy
-        values) minus the reference and the output's offset, zero over the lead-in."""
-        r = np.nan_to_num(self.reference_full[1:]) + self.y_offset
-        mask = self.tracked[1:].astype(float)
-        if isinstance(y, (ca.MX, ca.SX, ca.DM)):
-            r, mask = ca.DM(r).T, ca.DM(mask).T
-        return (y - r) * mask
+        """e in (27) at samples 1..N: the tracked output y there (m; a CasADi row or
+        column of N values) minus the reference and the output's offset, zero over the
+        lead-in."""
+        r = ca.DM(np.nan_to_num(self.reference_full[1:]) + self.y_offset)
+        mask = ca.DM(self.tracked[1:].astype(float))
+        return (y - ca.reshape(r, y.shape)) * ca.reshape(mask, y.shape)
 
     def cost(self, e, u):
         """J (27)-(28) discretized, for CasADi or numpy rows: e the tracking errors at

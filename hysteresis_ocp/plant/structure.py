@@ -95,9 +95,9 @@ def reduced_basis(M, K, tip, modes: int) -> np.ndarray:
     shape K^-1 tip (columns, nodal coordinates).
 
     Projecting the rod on it keeps the lowest modes and, since the static shape is in the
-    basis, the exact static compliance; what the dropped modes add between 0 Hz and
-    their frequencies is their residual flexibility's dynamics, small below the first
-    dropped mode (docs/model.md, "Distributed rod")."""
+    basis, the exact static compliance: the dropped modes act only through their static
+    flexibility, which is accurate well below the first of them (docs/model.md,
+    "Reduced rod")."""
     import scipy.linalg   # here, not at the top: see foh_discretize
 
     _, shapes = scipy.linalg.eigh(K, M, subset_by_index=[0, modes - 1])
