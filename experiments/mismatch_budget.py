@@ -4,12 +4,12 @@ Table 3's cases at 500 Hz and up (experiments/table3.yaml: design model oty77-ro
 rig oty77-rig.yaml, the same PI gains, noise and error measure) are run again with one
 of the rig's parameter offsets set back to the design model's value at a time, then
 with all of them set back (what the sharp kernel, its fine grid, the unreduced rod and
-the noise leave), then with the noise off as well. The optimal input is solved once per frequency and
-shared by every variant, so the rows differ by the rig only; the first row is Table 3
-itself. ``--experiment`` takes another experiment file's design, gains and noise instead
-(its cases from 500 Hz up), e.g. experiments/table3_fine_design.yaml. Each run is one
-unit of the sweep machinery (``experiment.sweep.run_unit``), whose files are kept under
-the output folder (variant<k>/<case>/).
+the noise leave), then with the noise off as well. The optimal input is solved once per
+frequency and shared by every variant, so the rows differ by the rig only; the first row
+is Table 3 itself. ``--experiment`` takes another experiment file's design, gains and
+noise instead (its cases from 500 Hz up), e.g. experiments/table3_fine_design.yaml. Each
+run is one unit of the sweep machinery (``experiment.sweep.run_unit``), whose files are
+kept under the output folder (variant<k>/<case>/).
 
 Run:  python experiments/mismatch_budget.py [--experiment experiments/table3.yaml]
                                             [--out results/mismatch_budget]

@@ -31,7 +31,8 @@ def test_rod_modes_beyond_the_mesh_are_refused():
     data = deep_merge(config_data("oty77-rod.yaml"), {"structure": {"rod": {"modes": 20}}})
     with pytest.raises(ConfigError) as e:
         validate_config(data, "c.yaml")
-    assert str(e.value).startswith("c.yaml: structure.rod") and "modes must be below n_elements (20)" in str(e.value)
+    msg = str(e.value)
+    assert msg.startswith("c.yaml: structure.rod") and "modes must be below n_elements (20)" in msg
 
 
 def test_unknown_key_is_named():

@@ -14,11 +14,12 @@ constraints leaves exactly this reduced cost J(H) (27).
 * Backward sweep (the discrete form of (29)-(30)): with a_k = dJ/dy_k+1 and b_k = dJ/du_k
   of that cost, lam_k = dF/ds^T lam_k+1 + d(a_k y_k+1 + b_k u_k)/ds and
   g_k = dF/dH^T lam_k+1 + d(a_k y_k+1 + b_k u_k)/dH, one reverse-mode CasADi gradient of
-  lam_k+1' F + a_k y_k+1 + b_k u_k per sample, run backwards with ``mapaccum``. ``adjoint="consistent"``
-  carries co-states for every state, moment fractions included: the exact gradient of
-  J. ``adjoint="paper"`` drops the fractions' co-states (their rows of lam set to 0 at
-  every sample): B(u) is then a static nonlinearity of the present field, as in (29)-(31),
-  and the fractions' memory is invisible to the gradient.
+  lam_k+1' F + a_k y_k+1 + b_k u_k per sample, run backwards with ``mapaccum``.
+  ``adjoint="consistent"`` carries co-states for every state, moment fractions
+  included: the exact gradient of J. ``adjoint="paper"`` drops the fractions' co-states
+  (their rows of lam set to 0 at every sample): B(u) is then a static nonlinearity of
+  the present field, as in (29)-(31), and the fractions' memory is invisible to the
+  gradient.
 * Quasi-Newton: L-BFGS-B (scipy) on the reduced cost with the adjoint gradient. Chosen
   over Broyden on the stationarity residual g(H) = 0 because J is a scalar to minimize
   (a line search on J globalizes it, Broyden's root finding has no merit function and
