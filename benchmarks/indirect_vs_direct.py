@@ -4,11 +4,19 @@ time, their agreement, and how far the paper's adjoint is from the gradient.
 
     python benchmarks/indirect_vs_direct.py            # small grid, writes docs/indirect.md's table
     python benchmarks/indirect_vs_direct.py --full     # the packaged design grid (slow)
+    python benchmarks/indirect_vs_direct.py --paper-adjoint   # the paper's adjoint as the
+                                                              # gradient (about a minute)
 
 The problem: the packaged config with R = 1e-3 1/(V^2 s) (a unique optimum; the default
 1e-6 leaves the lead-in inputs nearly free), no rms current bound (the indirect method
 has no place for it), the paper's horizons (4.25 periods, 10 at 1 kHz) and 30 um. Without
 ``--full`` the HEM grid is 2 x 8 kernels with one substep, no magnetization protocol.
+
+``--paper-adjoint`` (docs/indirect.md, "Two adjoints"): on the packaged design model at
+1 kHz, one period, the same setting: the direct optimum; the norms of both adjoints'
+gradients there, relative to the gradient's norm at the first-harmonic guess; and
+L-BFGS-B with the paper's adjoint as its gradient (status, iterations, cost above the
+optimum, DAC voltage off it). Prints only.
 """
 from __future__ import annotations
 
@@ -23,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from conftest import variant  # noqa: E402
+from hysteresis_ocp.metrics import rms_difference_of_range  # noqa: E402
 from hysteresis_ocp.ocp import Indirect, MultipleShooting, tracking_problem  # noqa: E402
 from hysteresis_ocp.plant import Actuator  # noqa: E402
 
@@ -48,7 +57,7 @@ def compare(cfg, freq: float) -> dict:
     _, gp = ind.gradient(H0, adjoint="paper")
     return {"freq": freq, "N": problem.N, "direct": d, "indirect": r,
             "cost_diff": abs(r.cost - d.cost) / d.cost,
-            "u_diff": np.sqrt(np.mean((r.u - d.u) ** 2)) / np.ptp(d.u),
+            "u_diff": rms_difference_of_range(r.u, d.u),
             "paper_gradient": np.linalg.norm(gp - g) / np.linalg.norm(g)}
 
 
@@ -68,12 +77,38 @@ def table(rows) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def paper_adjoint() -> None:
+    """How far the paper's adjoint is from the gradient, at the optimum and as a solver's
+    gradient (the packaged design model, 1 kHz, one period)."""
+    cfg = variant(**SETTING)
+    problem = tracking_problem(cfg, 1000, periods=1, actuator=Actuator(cfg, quantize=False),
+                               route="field")
+    direct = MultipleShooting(problem).solve()
+    print(f"direct: {direct.status}, {direct.iterations} iterations, cost {direct.cost:.6g}")
+    if not direct.success:
+        sys.exit("the direct solve failed: no optimum to compare with")
+    ind = Indirect(problem)
+    H_opt = direct.H[1:]                     # end-of-sample fields, the indirect control
+    n0 = np.linalg.norm(ind.gradient(ind.initial_guess())[1])
+    g, g_paper = ind.gradient(H_opt)[1], ind.gradient(H_opt, adjoint="paper")[1]
+    print(f"at the direct optimum: |gradient| {np.linalg.norm(g) / n0:.2g}, |paper's| "
+          f"{np.linalg.norm(g_paper) / n0:.2g} of the gradient's norm at the guess")
+    r = Indirect(problem, adjoint="paper").solve()
+    print(f"L-BFGS-B on the paper's adjoint: {r.status}; {r.iterations} iterations; cost "
+          f"{100 * (r.cost / direct.cost - 1):.3g} % above the optimum; DAC voltage "
+          f"{100 * rms_difference_of_range(r.u, direct.u):.3g} % RMS of its range off it")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="the packaged design grid")
     ap.add_argument("--freqs", type=float, nargs="*", default=FREQS)
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--paper-adjoint", action="store_true",
+                    help="only the paper-adjoint comparison at 1 kHz (prints, writes nothing)")
     args = ap.parse_args()
+    if args.paper_adjoint:
+        return paper_adjoint()
     cfg = variant(**SETTING) if args.full else variant(**SETTING, **SMALL)
     rows = []
     for f in args.freqs:

@@ -21,6 +21,7 @@ import numpy as np
 
 from hysteresis_ocp.config import validate_config
 from hysteresis_ocp.config.loader import deep_merge, read_config_data, resolve_config_path
+from hysteresis_ocp.metrics import percent_rms_error
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.material import build_hem
@@ -62,11 +63,11 @@ def main():
         prepared = prepare(act)
         y = run_drive(act, u, prepared)["y_meas"]
         e = (y - ref)[tracked]
-        pp = np.ptp(y[tracked])
         label = "sharp" if width is None else f"{width:g}"
         print(f"{label:>13s} {f'{nc}x{ni}':>7s} {interaction_spacing(cfg):14.0f} "
-              f"{float(prepared.state[act.layout.M]):22.0f} {100 * np.mean(e) / pp:12.2f} "
-              f"{100 * np.sqrt(np.mean(e ** 2)) / pp:11.2f}", flush=True)
+              f"{float(prepared.state[act.layout.M]):22.0f} "
+              f"{100 * np.mean(e) / np.ptp(y[tracked]):12.2f} "
+              f"{percent_rms_error(y[tracked], ref[tracked]):11.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import pytest
 
 from conftest import variant
 from hysteresis_ocp.errors import InputError
+from hysteresis_ocp.metrics import rms_difference_of_range
 from hysteresis_ocp.ocp import Indirect, MultipleShooting, tracking_problem
 from hysteresis_ocp.plant import Actuator
 from test_cli import assert_clean_error, hocp
@@ -77,8 +78,8 @@ def test_indirect_and_direct_agree(freq):
     assert indirect.success, indirect.status
     assert indirect.iterations == len(indirect.stats["history"]) - 1     # and the start
     cost = abs(indirect.cost - direct.cost) / direct.cost
-    du = np.sqrt(np.mean((indirect.u - direct.u) ** 2)) / np.ptp(direct.u)
-    dH = np.sqrt(np.mean((indirect.H - direct.H) ** 2)) / np.ptp(direct.H)
+    du = rms_difference_of_range(indirect.u, direct.u)
+    dH = rms_difference_of_range(indirect.H, direct.H)
     print(f"{freq} Hz: cost {cost:.2e}, DAC voltage {du:.2e}, field {dH:.2e} of its range; "
           f"iterations direct {direct.iterations}, indirect {indirect.iterations}")
     assert cost < 5e-3 and du < 1e-2 and dH < 1e-2
