@@ -58,7 +58,8 @@ def kernel_ns(cfg, n: int = 25600, repeats: int = 30) -> float:
     rng = np.random.default_rng(0)
     reps = -(-n // hem.n)
     values = [rng.uniform(0, 1, n), rng.uniform(20e3, 60e3, n),
-              np.tile(np.ravel(hem.HI), reps)[:n], np.tile(np.ravel(hem.Hc), reps)[:n],
+              np.tile(np.array(hem.HI).ravel(), reps)[:n],
+              np.tile(np.array(hem.Hc).ravel(), reps)[:n],
               np.full(n, 1 / (cfg.rig.sample_rate_Hz * cfg.numerics.substeps))]
     dm = [ca.DM(v[None, :]) for v in values]
     best = np.inf

@@ -63,13 +63,14 @@ def _erfcx_mid(y):
     return (num + _C[7]) / (den + _D[7])
 
 
-def _erfcx_tail(y):
-    """erfcx on [4, inf): asymptotic rational in 1/y^2."""
-    z = 1 / (y * y)
-    num, den = _P[5] * z, z
+def _tail_term(y):
+    """w R(w) with erfcx(y) = (1/sqrt(pi) - w R(w)) / y and w = 1/y^2, for y >= 4:
+    Cody's asymptotic rational R."""
+    w = 1 / (y * y)
+    num, den = _P[5] * w, w
     for p, q in zip(_P[:4], _Q[:4]):
-        num, den = (num + p) * z, (den + q) * z
-    return (_INV_SQRT_PI - z * (num + _P[4]) / (den + _Q[4])) / y
+        num, den = (num + p) * w, (den + q) * w
+    return w * (num + _P[4]) / (den + _Q[4])
 
 
 def _clamp(y, lo=None, hi=None):
@@ -83,11 +84,26 @@ def _clamp(y, lo=None, hi=None):
 
 def erfcx_nonneg(y):
     """Scaled complementary error function exp(y^2) erfc(y) for y >= 0 (clamped below)."""
+    return _erfcx_nonneg_and_slope(y)[0]
+
+
+def _erfcx_nonneg_and_slope(y):
+    """(erfcx(y), d/dy log erfcx(y)) for y >= 0 (clamped below).
+
+    The slope is 2 y - 2 / (sqrt(pi) erfcx(y)) (from erfcx' = 2 y erfcx - 2/sqrt(pi)),
+    whose two terms cancel as y grows (at y = 1e5 only about six digits would be left);
+    on the tail it is taken from the asymptotic form instead, -2 w R / erfcx(y), which
+    does not cancel."""
     y = _clamp(y, lo=0.0)
     small = _erfcx_small(_clamp(y, hi=_SMALL))
     mid = _erfcx_mid(_clamp(y, _SMALL, _MID))
-    tail = _erfcx_tail(_clamp(y, lo=_MID))
-    return ca.if_else(y <= _SMALL, small, ca.if_else(y <= _MID, mid, tail))
+    y_tail = _clamp(y, lo=_MID)
+    wR = _tail_term(y_tail)
+    tail = (_INV_SQRT_PI - wR) / y_tail
+    near = ca.if_else(y <= _SMALL, small, mid)
+    value = ca.if_else(y <= _MID, near, tail)
+    slope = ca.if_else(y <= _MID, 2 * y - 2 * _INV_SQRT_PI / near, -2 * wR / tail)
+    return value, slope
 
 
 def erfcx_parts(z):
@@ -98,11 +114,23 @@ def erfcx_parts(z):
     So 1/erfcx(z) = a/q never overflows, log erfcx(z) = s + log q never loses the
     exp(-z^2) decay, and callers needing both share one exp and one erfcx.
     """
-    e = erfcx_nonneg(ca.if_else(z >= 0, z, -z))
+    return erfcx_parts_and_slope(z)[:3]
+
+
+def erfcx_parts_and_slope(z):
+    """(s, a, q, d): :func:`erfcx_parts` and d = d/dz log erfcx(z), all finite.
+
+    A closed form, not a derivative of the approximations: d = 2 z - 2 a / (sqrt(pi) q).
+    For z < 0 both terms are negative and nothing cancels; for z >= 0 see
+    ``_erfcx_nonneg_and_slope``. It spares automatic differentiation of every branch
+    (CasADi evaluates both sides of an if_else, derivatives included)."""
+    e, d_pos = _erfcx_nonneg_and_slope(ca.if_else(z >= 0, z, -z))
     zn = _clamp(z, hi=0.0)
     s = zn * zn
     a = ca.exp(-s)
-    return s, a, ca.if_else(z >= 0, e, 2 - a * e)
+    q = ca.if_else(z >= 0, e, 2 - a * e)
+    d = ca.if_else(z >= 0, d_pos, 2 * zn - 2 * _INV_SQRT_PI * a / q)
+    return s, a, q, d
 
 
 def log_erfcx(z):

@@ -16,6 +16,7 @@ Run with ``-s`` to see the measured quadrature-convergence table of test (f).
 """
 import math
 import warnings
+from dataclasses import replace
 from functools import lru_cache
 
 import casadi as ca
@@ -26,8 +27,9 @@ from scipy.integrate import IntegrationWarning, quad
 from scipy.linalg import expm
 
 from hysteresis_ocp.hem import HEM, KernelParameters, LogNormal, Normal
-from hysteresis_ocp.hem.kernel import (fraction_step, local_magnetization,
-                                       log_inverse_erfcx_args, switching_rates)
+from hysteresis_ocp.hem.kernel import (fraction_step, kernel_update, kernel_update_with_slope,
+                                       local_magnetization, log_inverse_erfcx_args,
+                                       switching_rates)
 
 ETA_PAPER = 1 / 3.3
 M_R = 190e3
@@ -284,6 +286,34 @@ def test_fraction_step_derivative_matches_finite_differences():
         d_He = float(f(He, Hc, x, dt)[6])
         fd = (float(f(He + h, Hc, x, dt)[5]) - float(f(He - h, Hc, x, dt)[5])) / (2 * h)
         assert d_He == pytest.approx(fd, rel=1e-6, abs=1e-12)
+
+
+@pytest.mark.parametrize("p", [PAPER, SHARP, DESIGN, SMOOTH,
+                               replace(DESIGN, thermal_average=False),
+                               replace(DESIGN, mode="rate_independent"),
+                               replace(DESIGN, mode="reversible")],
+                         ids=["paper", "sharp", "design", "smooth", "no-thermal", "relay",
+                              "reversible"])
+def test_closed_form_slope_of_the_update_equals_automatic_differentiation(p):
+    """kernel_update_with_slope (the simulator's Newton slope) against CasADi's derivative
+    of kernel_update, over coercive fields 100 A/m-30 kA/m, effective fields within 20 % of
+    them or far off, every fraction and step lengths of a substep to a second."""
+    He, Hc, x, dt = (ca.SX.sym(n) for n in ("He", "Hc", "x", "dt"))
+    x1, M1 = kernel_update(x, He, Hc, dt, p)
+    x2, M2, dM = kernel_update_with_slope(x, He, Hc, dt, p)
+    f = ca.Function("both", [x, He, Hc, dt], [x1, M1, x2, M2, ca.jacobian(M1, He), dM])
+    rng = np.random.default_rng(3)
+    n = 50000
+    hc = np.exp(rng.uniform(np.log(100.0), np.log(3e4), n))
+    he = hc * rng.uniform(-1.2, 1.2, n) + rng.normal(0, 1, n) * rng.choice([0.01, 1, 1e2, 3e3], n)
+    he[:100] = rng.uniform(-2e5, 2e5, 100)
+    xs, dts = rng.uniform(0, 1, n), rng.choice([5e-5, 1e-4, 1.0], n)
+    out = [np.array(v).ravel() for v in f.map(n)(xs[None], he[None], hc[None], dts[None])]
+    assert np.array_equal(out[0], out[2]) and np.array_equal(out[1], out[3])
+    assert np.all(np.isfinite(out[5]))
+    # relative to the reversible slope 1/eta where the switching part is small
+    err = np.abs(out[5] - out[4]) / np.maximum(np.abs(out[4]), 1 / p.eta)
+    assert err.max() <= 1e-11, f"worst He = {he[err.argmax()]}, Hc = {hc[err.argmax()]}"
 
 
 # =========================================================================================

@@ -1,4 +1,5 @@
-"""Tests of hysteresis_ocp.special: log_erfcx and sigmoid as CasADi expressions.
+"""Tests of hysteresis_ocp.special: log_erfcx, the closed-form slope of log erfcx and
+sigmoid as CasADi expressions.
 
 References: scipy.special.erfcx where it is finite (z > -26.6), the exact identity
 log erfcx(z) = z^2 + log(2 - exp(-z^2) erfcx(-z)) = z^2 + log 2 (to double precision)
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.special as sc
 
-from hysteresis_ocp.special import log_erfcx, sigmoid
+from hysteresis_ocp.special import erfcx_parts_and_slope, log_erfcx, sigmoid
 
 BRANCH_POINTS = (0.0, 0.46875, -0.46875, 4.0, -4.0)  # Cody's intervals, mirrored for z < 0
 
@@ -33,6 +34,14 @@ def value_and_slope(fn):
 @pytest.fixture(scope="module")
 def lerfcx():
     return value_and_slope(log_erfcx)
+
+
+@pytest.fixture(scope="module")
+def closed_slope():
+    """z -> d, the closed-form d/dz log erfcx(z) of erfcx_parts_and_slope."""
+    z = ca.SX.sym("z")
+    f = ca.Function("closed_slope", [z], [erfcx_parts_and_slope(z)[3]])
+    return lambda zs: np.array(f.map(np.size(zs))(np.reshape(zs, (1, -1)))).ravel()
 
 
 @pytest.fixture(scope="module")
@@ -119,6 +128,35 @@ def test_log_erfcx_derivative_exactly_at_branch_points(lerfcx, b):
     _, slope = lerfcx(b)
     ref = 2 * b - 2 / (np.sqrt(np.pi) * sc.erfcx(b))
     assert slope[0] == pytest.approx(ref, rel=1e-12)  # off the points: < 1e-13 here
+
+
+# --- the closed-form slope, against the formula and the derivative of the approximation --
+def test_closed_form_slope_matches_analytic_formula_and_asymptotic_series(closed_slope):
+    z = dense_grid(-30.0, 30.0)
+    d = closed_slope(z)
+    ref = np.where(z <= -26.0, 2 * z, 0.0)
+    mild = z > -26.0
+    ref[mild] = 2 * z[mild] - 2 / (np.sqrt(np.pi) * sc.erfcx(z[mild]))
+    assert np.max(np.abs(d - ref) / np.abs(ref)) <= 1e-11
+    big = np.logspace(np.log10(30.0), 8, 500)    # where the formula itself would cancel
+    series = -1 / big + 1 / big**3 - 2.5 / big**5 + 9.25 / big**7
+    err = np.abs(closed_slope(big) / series - 1)
+    assert err.max() <= 1e-9                        # the series' truncation at z = 30
+    assert err[big >= 300].max() <= 1e-13
+
+
+def test_closed_form_slope_agrees_with_automatic_derivative_everywhere(lerfcx, closed_slope):
+    z = np.concatenate([dense_grid(-1e5, 1e6), [-1e5, 1e6, -1e-300, 1e-300, 0.0]])
+    d = closed_slope(z)
+    assert np.all(np.isfinite(d)), z[~np.isfinite(d)]
+    _, ad = lerfcx(z)
+    assert np.max(np.abs(d - ad) / np.maximum(np.abs(ad), 1e-300)) <= 1e-10
+
+
+@pytest.mark.parametrize("b", BRANCH_POINTS)
+def test_closed_form_slope_continuous_across_branch_points(closed_slope, b):
+    d = closed_slope(np.array([np.nextafter(b, -np.inf), b, np.nextafter(b, np.inf)]))
+    assert np.ptp(d) <= 1e-14 * abs(d[1])
 
 
 # --- log_erfcx: continuity across the branch points ---------------------------------------

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..special import erfcx_parts, sigmoid
+from ..special import erfcx_parts, erfcx_parts_and_slope, sigmoid
 
 MODES = ("rate_dependent", "rate_independent", "reversible")
 
@@ -81,6 +81,12 @@ def _parts(He, Hc, p: KernelParameters):
     return erfcx_parts(-p.a * (He + Hc)), erfcx_parts(-p.a * (Hc - He))
 
 
+def _parts_and_slopes(He, Hc, p: KernelParameters):
+    """erfcx_parts_and_slope of z1 and z2 (the slope is dropped from expressions that do
+    not use it)."""
+    return erfcx_parts_and_slope(-p.a * (He + Hc)), erfcx_parts_and_slope(-p.a * (Hc - He))
+
+
 def log_inverse_erfcx_args(He, Hc, p: KernelParameters):
     """(lg1, lg2) = (-log erfcx(z1), -log erfcx(z2)), the parameter-free parts of the
     log-likelihoods: log p(+-) = log(rate_prefactor) + lg1, likewise p(-+) with lg2."""
@@ -114,17 +120,47 @@ def kernel_update(x, He, Hc, dt, p: KernelParameters):
     """(x', M') for one step: the fraction after the step and the kernel magnetization
     with that fraction at He. The likelihoods and well averages share one evaluation of
     1/erfcx per argument (five transcendental calls per kernel in all)."""
+    return _update(x, He, Hc, dt, p, slope=False)
+
+
+def kernel_update_with_slope(x, He, Hc, dt, p: KernelParameters):
+    """(x', M', dM'/dHe): :func:`kernel_update` and the total derivative of M' by the
+    field (through x' too), for the simulator's Newton iteration on the coil.
+
+    The derivative is the closed form of d(1/erfcx)/dz, g' = -g d(log erfcx)/dz, chained
+    through the equilibrium, the decay and the well averages: a few dozen operations,
+    where automatic differentiation of every branch of the erfcx approximations cost
+    more than the value itself (tests compare the two)."""
+    return _update(x, He, Hc, dt, p, slope=True)
+
+
+def _update(x, He, Hc, dt, p: KernelParameters, slope: bool):
     if p.mode == "reversible":
-        return x, _magnetization(x, He, p, None)
-    if p.mode == "rate_independent":
+        out = (x, _magnetization(x, He, p, None))
+        return (*out, 1 / p.eta + 0 * He) if slope else out
+    if p.mode == "rate_independent":             # x' is piecewise constant in He
         x_new = relaxed_fraction(x, He, Hc)
-        return x_new, _magnetization(x_new, He, p, None)
-    (s1, a1, q1), (s2, a2, q2) = _parts(He, Hc, p)
+        out = (x_new, _magnetization(x_new, He, p, None))
+        return (*out, 1 / p.eta + 0 * He) if slope else out
+    (s1, a1, q1, d1), (s2, a2, q2, d2) = _parts_and_slopes(He, Hc, p)
     g = (a1 / q1, a2 / q2)                       # 1/erfcx(z1), 1/erfcx(z2)
     x_eq = sigmoid(s1 - s2 + ca.log(q1 / q2))    # p(-+)/(p(+-) + p(-+)), stable
-    decay = ca.exp(-p.rate_prefactor * dt * (g[0] + g[1]))
+    c = p.rate_prefactor * dt
+    decay = ca.exp(-c * (g[0] + g[1]))
     x_new = x_eq + (x - x_eq) * decay
-    return x_new, _magnetization(x_new, He, p, g)
+    M_new = _magnetization(x_new, He, p, g)
+    if not slope:
+        return x_new, M_new
+    # dg/dHe = -g d(log erfcx)/dz dz/dHe with dz1/dHe = -a, dz2/dHe = a
+    dg = (p.a * g[0] * d1, -p.a * g[1] * d2)
+    dx_eq = -p.a * x_eq * (1 - x_eq) * (d1 + d2)          # x_eq = g2 / (g1 + g2)
+    dx_new = dx_eq * (1 - decay) - (x - x_eq) * c * (dg[0] + dg[1]) * decay
+    if not p.thermal_average:
+        return x_new, M_new, 1 / p.eta + 2 * p.M_R * dx_new
+    t = p.thermal_scale
+    dM = (1 / p.eta + dx_new * (2 * p.M_R + t * (g[0] + g[1]))
+          + t * (x_new * dg[0] - (1 - x_new) * dg[1]))
+    return x_new, M_new, dM
 
 
 def _inverse_erfcx(He, Hc, p: KernelParameters):

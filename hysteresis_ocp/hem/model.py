@@ -18,8 +18,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .kernel import (KernelParameters, fraction_step, kernel_update, local_magnetization,
-                     relaxed_fraction)
+from .kernel import (KernelParameters, fraction_step, kernel_update,
+                     kernel_update_with_slope, local_magnetization, relaxed_fraction)
 
 
 @dataclass
@@ -98,9 +98,8 @@ class HEM:
         M' is the kernel magnetization after the step and dM'/dH its total derivative
         (through x' too). Mapped over the grid by :meth:`update`."""
         x, H, HI, Hc, dt = (ca.SX.sym(s) for s in ("x", "H", "HI", "Hc", "dt"))
-        x_new, M_new = kernel_update(x, H + HI, Hc, dt, self.kernel)
         return ca.Function("hem_kernel", [x, H, HI, Hc, dt],
-                           [x_new, M_new, ca.jacobian(M_new, H)])
+                           list(kernel_update_with_slope(x, H + HI, Hc, dt, self.kernel)))
 
     def update(self, x, H, dt):
         """(x', M', dM'/dH) for the whole grid, for numeric grids (CasADi MX or SX).
