@@ -1,14 +1,18 @@
 """Plant simulation speed as a real-time factor (signal seconds per wall-clock second).
 
-Run:  python benchmarks/simulation_speed.py [--seconds 1.0]
+Run:  python benchmarks/simulation_speed.py [--seconds 1.0] [--repeat 1]
 
 For the default grid (configs/oty77.yaml, 8 x 32 kernels), a fine grid (16 x 64) and the
 virtual rig of the experiments (configs/oty77-rig.yaml: distributed rod, sharp kernel on
 24 x 96), one second of a 300 Hz, 1 V DAC sine at the 10 kHz rig rate after the
 magnetization half cycle. Prints the build time (CasADi graph and C compilation, or
 loading the cached library) and the half cycle's time separately from the simulation
-time, and first the time of one kernel evaluation, the unit of all of it. Target of
-issue 2: real-time factor >= 100 on the default grid.
+time, and first the time of one kernel evaluation, the unit of all of it. The drive's
+first run (which also builds the mapaccum runners, see ``codegen.Accumulator``) is
+printed apart; the simulation time is of the runs after it. With ``--repeat N`` those
+are N and the best and the median are printed (the machine's timings vary by tens of
+percent from run to run). Target of issue 2:
+real-time factor >= 100 on the default grid.
 """
 from __future__ import annotations
 
@@ -24,7 +28,7 @@ from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.protocol import prepare
 
 
-def measure(cfg, seconds: float) -> dict:
+def measure(cfg, seconds: float, repeat: int = 1) -> dict:
     t0 = time.perf_counter()
     act = Actuator(cfg)
     act.step_function
@@ -34,13 +38,18 @@ def measure(cfg, seconds: float) -> dict:
     protocol = time.perf_counter() - t0
     n = int(round(seconds / act.dt))
     u = np.sin(2 * np.pi * 300 * act.dt * np.arange(n))
-    act.simulate(u[:10], s0=prepared.state)          # runner for the chunk size, warm
     t0 = time.perf_counter()
-    act.simulate(u, s0=prepared.state)
-    wall = time.perf_counter() - t0
+    act.simulate(u, s0=prepared.state)       # builds the mapaccum runners it needs, once
+    first = time.perf_counter() - t0
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        act.simulate(u, s0=prepared.state)
+        walls.append(time.perf_counter() - t0)
+    best, median = min(walls), float(np.median(walls))
     return {"kernels": act.hem.n, "substeps": act.substeps, "build_s": build,
-            "protocol_s": protocol,
-            "wall_s": wall, "us_per_sample": 1e6 * wall / n, "real_time_factor": seconds / wall}
+            "protocol_s": protocol, "first_s": first, "us_per_sample": 1e6 * best / n,
+            "us_per_sample_median": 1e6 * median / n, "real_time_factor": seconds / best}
 
 
 def kernel_ns(cfg, n: int = 25600, repeats: int = 30) -> float:
@@ -73,7 +82,11 @@ def kernel_ns(cfg, n: int = 25600, repeats: int = 30) -> float:
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=1.0)
+    p.add_argument("--repeat", type=int, default=1,
+                   help="runs of each simulation; the best and the median are printed")
     args = p.parse_args()
+    if args.repeat < 1:
+        p.error(f"--repeat {args.repeat}: must be at least 1")
     cfg = load_config("oty77.yaml")
     print(f"one HEM kernel evaluation (value and dM/dH, compiled), default config: "
           f"{kernel_ns(cfg):.0f} ns")
@@ -83,11 +96,12 @@ def main():
                  base, {"material": {"grid": {"n_coercive": 16, "n_interaction": 64}}})),
              "rig 24x96": load_config("oty77-rig.yaml")}
     print(f"{'grid':14s} {'kernels':>7s} {'substeps':>8s} {'build s':>8s} {'half cycle s':>12s} "
-          f"{'us/sample':>10s} {'real-time factor':>17s}")
+          f"{'first run s':>11s} {'us/sample':>10s} {'median':>8s} {'real-time factor':>17s}")
     for name, cfg in grids.items():
-        r = measure(cfg, args.seconds)
+        r = measure(cfg, args.seconds, args.repeat)
         print(f"{name:14s} {r['kernels']:7d} {r['substeps']:8d} {r['build_s']:8.2f} "
-              f"{r['protocol_s']:12.2f} {r['us_per_sample']:10.1f} {r['real_time_factor']:17.3f}")
+              f"{r['protocol_s']:12.2f} {r['first_s']:11.2f} {r['us_per_sample']:10.1f} "
+              f"{r['us_per_sample_median']:8.1f} {r['real_time_factor']:17.3f}")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,9 @@ by a hash of the generated code, and ``casadi.external`` loads it. The same code
 same machine is compiled once (seconds), later runs load it in milliseconds. Without a C
 compiler the Function is returned as it is and runs in CasADi's virtual machine.
 
+``Accumulator`` runs a step Function over a horizon of any length from a few mapaccum
+runners, built once (building one costs about as much as running it).
+
 ``derived`` keeps a Function built from another one (its Jacobian, say) in the same
 folder, keyed by a hash of the other's serialization and a name: whatever changes the
 source expression (parameters, model code) changes the key; a change of how the derived
@@ -22,6 +25,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .config.loader import ConfigError
 
@@ -56,6 +60,49 @@ def mapped(f: ca.Function, n: int) -> ca.Function:
     """``f`` mapped over ``n`` independent evaluations, on eval_threads() threads."""
     k = min(eval_threads(), n)
     return f.map(n, "thread", k) if k > 1 else f.map(n)
+
+
+class Accumulator:
+    """``f(s, *inputs) -> (s_next, out)`` run over n samples, as ``f.mapaccum(n)`` would:
+    ``run(s0, *inputs)`` with each input an array of n columns returns (S, Y), the states
+    after every sample (or only the last, without ``keep_states``) and the outputs.
+
+    Building ``mapaccum(n)`` costs time that grows with n unevenly (for the plant step: 5
+    ms up to 511 samples, about 0.08 s from 1000 to 5000, 1.1 s at 10 000 and 1.3 s at
+    20 000, where running the default plant over 10 000 samples takes 1.2-1.7 s), and a
+    runner per length would pay it for every new length. Here a horizon is cut into runs
+    of power-of-two lengths up to ``longest`` (10 000 = 19 x 512 + 256 + 16), each
+    runner built once. The steps are the same evaluations in the same order: the numbers
+    are bitwise those of one mapaccum(n)."""
+
+    def __init__(self, f: ca.Function, longest: int = 512):
+        if longest < 1 or longest & (longest - 1):
+            raise ValueError(f"longest: must be a power of two, not {longest}")
+        self.f, self.longest = f, longest
+        self._runners: dict[int, ca.Function] = {}
+
+    def _runner(self, m: int) -> ca.Function:
+        if m not in self._runners:
+            self._runners[m] = self.f.mapaccum(m)
+        return self._runners[m]
+
+    def run(self, s0, *inputs, keep_states: bool = False):
+        n = inputs[0].shape[1]
+        s = np.asarray(s0, float).ravel()
+        states, outputs, a = [], [], 0
+        while a < n:
+            m = min(self.longest, 1 << ((n - a).bit_length() - 1))
+            S, Y = self._runner(m)(s, *(x[:, a:a + m] for x in inputs))
+            S = np.array(S)
+            s = S[:, -1]
+            outputs.append(np.array(Y))
+            if keep_states:
+                states.append(S)
+            a += m
+        if n == 0:
+            return np.zeros((s.size, 0)), np.zeros((self.f.size1_out(1), 0))
+        S = np.hstack(states) if keep_states else s.reshape(-1, 1)
+        return S, np.hstack(outputs)
 
 
 def compiler_available() -> bool:

@@ -71,3 +71,28 @@ def test_a_bad_thread_count_is_a_config_error(monkeypatch):
             codegen.eval_threads()
     monkeypatch.setenv("HOCP_THREADS", "3")
     assert codegen.eval_threads() == 3
+
+
+@pytest.mark.parametrize("n", [0, 1, 5, 8, 1500])
+def test_the_accumulator_is_bitwise_one_mapaccum(n):
+    """Runs of power-of-two lengths (here at most 4) give one mapaccum(n)'s numbers."""
+    s, u = ca.SX.sym("s", 2), ca.SX.sym("u", 2)
+    f = ca.Function("step", [s, u], [ca.vertcat(s[1], ca.sin(s[0]) + 0.9 * s[1] + u[0]),
+                                     s[0] * u[1]])
+    acc = codegen.Accumulator(f, longest=4)
+    inputs = np.random.default_rng(n).normal(size=(2, n))
+    S, Y = acc.run([0.3, -0.2], inputs, keep_states=True)
+    assert S.shape == (2, n) and Y.shape == (1, n)
+    if n:
+        S_ref, Y_ref = (np.array(v) for v in f.mapaccum(n)([0.3, -0.2], inputs))
+        assert np.array_equal(S, S_ref) and np.array_equal(Y, Y_ref)
+        last, _ = acc.run([0.3, -0.2], inputs)
+        assert np.array_equal(last[:, -1], S_ref[:, -1])
+    assert all(m & (m - 1) == 0 and m <= 4 for m in acc._runners)
+
+
+def test_the_accumulator_takes_only_powers_of_two():
+    x = ca.SX.sym("s")
+    f = ca.Function("f", [x], [x, x])
+    with pytest.raises(ValueError, match="power of two"):
+        codegen.Accumulator(f, longest=1000)

@@ -8,6 +8,7 @@ from scipy.integrate import solve_ivp
 
 from conftest import variant
 from hysteresis_ocp.plant import Actuator
+from hysteresis_ocp.plant.actuator import OUTPUTS
 from hysteresis_ocp.plant.coil import MU0
 from hysteresis_ocp.plant.structure import (first_mode_Hz, foh_discretize, lumped_state_space,
                                             rod_state_space, static_compliance,
@@ -293,3 +294,19 @@ def test_early_exit_of_the_coil_iteration_changes_nothing():
     assert np.mean(residual > RESIDUAL_TOL) > 0.02          # stalled steps are exercised
     assert np.allclose(Y[-1], residual, rtol=1e-6, atol=1e-9)
     assert np.max(np.abs(S - fast.states[:, 1:]), axis=1).max() <= 1e-9 * np.abs(S).max()
+
+
+def test_a_run_is_bitwise_the_step_function_mapped_over_it():
+    """simulate() (runs of power-of-two lengths, codegen.Accumulator) against one
+    mapaccum of the compiled step over the whole drive, with sensor noise on."""
+    act = Actuator(variant(rig={"noise": {"displacement_V_rms": 1e-3, "current_V_rms": 1e-3,
+                                          "seed": 4}}))
+    n = 1300
+    u = 0.8 * np.sin(2 * np.pi * 400 * act.dt * np.arange(n))
+    noise = act.noise(n)
+    s0 = act.initial_state()
+    res = act.simulate(u, s0=s0, noise=noise, keep_states=True)
+    S, Y = (np.array(v) for v in act.step_function.mapaccum(n)(s0, u[None, :], noise))
+    assert np.array_equal(res.states[:, 1:], S) and np.array_equal(res.state, S[:, -1])
+    assert np.array_equal(res["y_meas"][1:], Y[OUTPUTS.index("y_meas")])
+    assert np.array_equal(res["i"][1:], Y[OUTPUTS.index("i")])

@@ -10,9 +10,9 @@ u* = 0; open loop is K_P = K_I = 0; the hybrid law is both, with (33)'s
 delta u = -K_P (y - r) - K_I int (y - r) being exactly the feedback part above.
 
 The closed loop is one CasADi Function per sample (the controller around the plant's own
-compiled ``Actuator.step_function``), run over the horizon with mapaccum: no Python loop
-per sample. Gains, feedforward and reference are inputs, so one compiled runner serves
-every controller and every reference of the same length.
+compiled ``Actuator.step_function``), run over the horizon with mapaccum runners
+(``codegen.Accumulator``): no Python loop per sample. Gains, feedforward and reference
+are inputs, so the same runners serve every controller and every reference.
 
 Timing: the ADC samples y at t_k, u_k is applied at once and held over (t_k, t_k+1]
 (the dSPACE board computes within microseconds of the sample; that latency is ignored).
@@ -20,10 +20,12 @@ Timing: the ADC samples y at t_k, u_k is applied at once and held over (t_k, t_k
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
+from ..codegen import Accumulator
 from ..errors import InputError
 from ..metrics import percent_rms_error
 from ..plant.actuator import OUTPUTS, Actuator
@@ -65,7 +67,6 @@ class ClosedLoop:
     def __init__(self, act: Actuator):
         self.act = act
         self.dt = act.dt
-        self._runners: dict[int, ca.Function] = {}
         self._prepared: PreparedRig | None = None
 
     @property
@@ -91,12 +92,10 @@ class ClosedLoop:
                            [ca.vertcat(s_next, integral_next, y_meas_next), ca.vertcat(u, e, out)],
                            ["w", "r", "u_ff", "gains", "y_off", "noise"], ["w_next", "out"])
 
-    def _runner(self, n: int) -> ca.Function:
-        if n not in self._runners:
-            if not self._runners:
-                self._step = self.step_function()
-            self._runners[n] = self._step.mapaccum(n)
-        return self._runners[n]
+    @cached_property
+    def runner(self) -> Accumulator:
+        """The loop step run over a horizon (see ``codegen.Accumulator``)."""
+        return Accumulator(self.step_function())
 
     def prepared(self) -> PreparedRig:
         """The rig after the magnetization protocol (computed once, reused by every run:
@@ -146,10 +145,9 @@ class ClosedLoop:
         y_meas0 = self._measured_at_start(prep)
         w0 = np.concatenate([prep.state, [0.0, y_meas0 - prep.y_meas_remnant]])
         tile = lambda v: np.tile(np.reshape(v, (-1, 1)), (1, n))  # noqa: E731
-        W, Y = self._runner(n)(w0, r[:-1].reshape(1, -1), uff.reshape(1, -1),
+        W, Y = self.runner.run(w0, r[:-1].reshape(1, -1), uff.reshape(1, -1),
                                tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]),
                                tile(prep.y_meas_remnant), noise)
-        Y = np.array(Y)
         first = self.act.outputs_at(prep.state)
         first["y_meas"] = y_meas0
         sig = {k: np.concatenate([[first[k]], Y[2 + j]]) for j, k in enumerate(OUTPUTS)}

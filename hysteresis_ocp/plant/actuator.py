@@ -21,7 +21,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from ..codegen import compile_function
+from ..codegen import Accumulator, compile_function
 from ..config.schema import ActuatorConfig
 from . import chain
 from .coil import CoilModel
@@ -243,11 +243,10 @@ class Actuator:
         text = self._step_mx.serialize() + repr((window, COIL_RESIDUAL_LIMIT, ca.__version__))
         return hashlib.sha256(text.encode()).hexdigest()
 
-    def _runner(self, n: int) -> ca.Function:
-        cache = self.__dict__.setdefault("_runners", {})
-        if n not in cache:
-            cache[n] = self.step_function.mapaccum(n)
-        return cache[n]
+    @cached_property
+    def runner(self) -> Accumulator:
+        """The step Function run over a horizon (see ``codegen.Accumulator``)."""
+        return Accumulator(self.step_function)
 
     def noise(self, n: int) -> np.ndarray:
         """Seeded sensor noise at the ADC inputs (V), shape (2, n): one stream per
@@ -293,8 +292,7 @@ class Actuator:
                 "H": float(self.coil.field(s[L.i])), "M": float(s[L.M]), "y": y,
                 "y_meas": float(y_meas), "i_meas": float(i_meas), "coil_residual": 0.0}
 
-    def simulate(self, u_dac, s0=None, noise=None, chunk: int = 20000,
-                 keep_states: bool = False) -> SimulationResult:
+    def simulate(self, u_dac, s0=None, noise=None, keep_states: bool = False) -> SimulationResult:
         """Run the rig for DAC commands u_dac (V, one per sample) from state s0.
 
         With keep_states the result's ``states`` holds the state at every sample
@@ -306,18 +304,10 @@ class Actuator:
         s = self.initial_state() if s0 is None else np.asarray(s0, float)
         noise = self.noise(u.size) if noise is None else np.asarray(noise, float)
         first = self.outputs_at(s)
-        cols = [np.array([[first[k]] for k in OUTPUTS])]
-        states = [s.reshape(-1, 1)]
-        for a in range(0, u.size, chunk):
-            b = min(a + chunk, u.size)
-            S, Y = self._runner(b - a)(s, u[a:b].reshape(1, -1), noise[:, a:b])
-            s = np.array(S[:, -1]).ravel()
-            cols.append(np.array(Y))
-            if keep_states:
-                states.append(np.array(S))
-        Y = np.hstack(cols)
+        S, Y = self.runner.run(s, u.reshape(1, -1), noise, keep_states=keep_states)
+        Y = np.hstack([np.array([[first[k]] for k in OUTPUTS]), Y])
         sig = {k: Y[j] for j, k in enumerate(OUTPUTS)}
         self.check_signals(sig)
         sig["V_dac"] = np.append(sig["V_dac"][1:], np.nan)   # held over the following interval
-        return SimulationResult(self.dt * np.arange(u.size + 1), sig, s,
-                                np.hstack(states) if keep_states else None)
+        return SimulationResult(self.dt * np.arange(u.size + 1), sig, S[:, -1],
+                                np.hstack([s.reshape(-1, 1), S]) if keep_states else None)
