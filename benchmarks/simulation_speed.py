@@ -11,8 +11,8 @@ time, and first the time of one kernel evaluation, the unit of all of it. The dr
 first run (which also builds the mapaccum runners, see ``codegen.Accumulator``) is
 printed apart; the simulation time is of the runs after it. With ``--repeat N`` those
 are N and the best and the median are printed (the machine's timings vary by tens of
-percent from run to run). Target of issue 2:
-real-time factor >= 100 on the default grid.
+percent from run to run). Target of issue 2: real-time factor >= 100 on the default
+grid.
 """
 from __future__ import annotations
 

@@ -65,7 +65,8 @@ def mapped(f: ca.Function, n: int) -> ca.Function:
 class Accumulator:
     """``f(s, *inputs) -> (s_next, out)`` run over n samples, as ``f.mapaccum(n)`` would:
     ``run(s0, *inputs)`` with each input an array of n columns returns (S, Y), the states
-    after every sample (or only the last, without ``keep_states``) and the outputs.
+    after every sample (without ``keep_states`` only the last, one column: s0 for n = 0)
+    and the outputs.
 
     Building ``mapaccum(n)`` costs time that grows with n unevenly (for the plant step: 5
     ms up to 511 samples, about 0.08 s from 1000 to 5000, 1.1 s at 10 000 and 1.3 s at
@@ -99,10 +100,10 @@ class Accumulator:
             if keep_states:
                 states.append(S)
             a += m
-        if n == 0:
-            return np.zeros((s.size, 0)), np.zeros((self.f.size1_out(1), 0))
-        S = np.hstack(states) if keep_states else s.reshape(-1, 1)
-        return S, np.hstack(outputs)
+        Y = np.hstack(outputs) if outputs else np.zeros((self.f.size1_out(1), 0))
+        if not keep_states:
+            return s.reshape(-1, 1), Y        # for n = 0, s0
+        return (np.hstack(states) if states else np.zeros((s.size, 0))), Y
 
 
 def compiler_available() -> bool:

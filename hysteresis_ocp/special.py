@@ -10,7 +10,8 @@ kept apart.
 
 Every branch is evaluated on an argument clamped into its own interval, so no branch
 produces inf or nan anywhere and derivatives stay finite (CasADi's ``if_else`` evaluates
-both sides).
+both sides). :func:`erfcx_parts_and_slope` adds d/dz log erfcx(z) in closed form, for
+callers that need the slope without differentiating the branches.
 """
 from __future__ import annotations
 

@@ -83,11 +83,14 @@ def test_the_accumulator_is_bitwise_one_mapaccum(n):
     inputs = np.random.default_rng(n).normal(size=(2, n))
     S, Y = acc.run([0.3, -0.2], inputs, keep_states=True)
     assert S.shape == (2, n) and Y.shape == (1, n)
-    if n:
+    last, _ = acc.run([0.3, -0.2], inputs)
+    assert last.shape == (2, 1)
+    if n == 0:
+        assert np.array_equal(last[:, 0], [0.3, -0.2])      # after no sample: s0
+    else:
         S_ref, Y_ref = (np.array(v) for v in f.mapaccum(n)([0.3, -0.2], inputs))
         assert np.array_equal(S, S_ref) and np.array_equal(Y, Y_ref)
-        last, _ = acc.run([0.3, -0.2], inputs)
-        assert np.array_equal(last[:, -1], S_ref[:, -1])
+        assert np.array_equal(last[:, 0], S_ref[:, -1])
     assert all(m & (m - 1) == 0 and m <= 4 for m in acc._runners)
 
 

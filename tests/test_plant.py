@@ -310,3 +310,12 @@ def test_a_run_is_bitwise_the_step_function_mapped_over_it():
     assert np.array_equal(res.states[:, 1:], S) and np.array_equal(res.state, S[:, -1])
     assert np.array_equal(res["y_meas"][1:], Y[OUTPUTS.index("y_meas")])
     assert np.array_equal(res["i"][1:], Y[OUTPUTS.index("i")])
+
+
+def test_a_run_of_no_samples_returns_the_initial_state():
+    act = Actuator(variant(protocol={"magnetization": None}))
+    s0 = act.initial_state()
+    for keep in (False, True):
+        res = act.simulate(np.zeros(0), s0=s0, keep_states=keep)
+        assert np.array_equal(res.state, s0) and res.t.size == 1
+        assert res["y"].size == 1 and (not keep or res.states.shape == (s0.size, 1))

@@ -305,9 +305,10 @@ class Actuator:
         noise = self.noise(u.size) if noise is None else np.asarray(noise, float)
         first = self.outputs_at(s)
         S, Y = self.runner.run(s, u.reshape(1, -1), noise, keep_states=keep_states)
+        last = S[:, -1] if S.shape[1] else s
         Y = np.hstack([np.array([[first[k]] for k in OUTPUTS]), Y])
         sig = {k: Y[j] for j, k in enumerate(OUTPUTS)}
         self.check_signals(sig)
         sig["V_dac"] = np.append(sig["V_dac"][1:], np.nan)   # held over the following interval
-        return SimulationResult(self.dt * np.arange(u.size + 1), sig, S[:, -1],
+        return SimulationResult(self.dt * np.arange(u.size + 1), sig, last,
                                 np.hstack([s.reshape(-1, 1), S]) if keep_states else None)
