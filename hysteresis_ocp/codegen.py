@@ -88,7 +88,11 @@ class Accumulator:
         return self._runners[m]
 
     def run(self, s0, *inputs, keep_states: bool = False):
-        n = inputs[0].shape[1]
+        inputs = [np.asarray(x, float) for x in inputs]
+        n = inputs[0].shape[1] if inputs[0].ndim == 2 else -1
+        if n < 0 or any(x.ndim != 2 or x.shape[1] != n for x in inputs):
+            raise ValueError("Accumulator.run: every input must be 2-D with one column per "
+                             f"sample, got shapes {[x.shape for x in inputs]}")
         s = np.asarray(s0, float).ravel()
         states, outputs, a = [], [], 0
         while a < n:

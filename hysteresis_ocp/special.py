@@ -64,14 +64,14 @@ def _erfcx_mid(y):
     return (num + _C[7]) / (den + _D[7])
 
 
-def _tail_term(y):
-    """w R(w) with erfcx(y) = (1/sqrt(pi) - w R(w)) / y and w = 1/y^2, for y >= 4:
-    Cody's asymptotic rational R."""
+def _tail_terms(y):
+    """(w R(w), R(w)) with erfcx(y) = (1/sqrt(pi) - w R(w)) / y and w = 1/y^2, for
+    y >= 4: Cody's asymptotic rational R."""
     w = 1 / (y * y)
     num, den = _P[5] * w, w
     for p, q in zip(_P[:4], _Q[:4]):
         num, den = (num + p) * w, (den + q) * w
-    return w * (num + _P[4]) / (den + _Q[4])
+    return w * (num + _P[4]) / (den + _Q[4]), (num + _P[4]) / (den + _Q[4])
 
 
 def _clamp(y, lo=None, hi=None):
@@ -93,17 +93,19 @@ def _erfcx_nonneg_and_slope(y):
 
     The slope is 2 y - 2 / (sqrt(pi) erfcx(y)) (from erfcx' = 2 y erfcx - 2/sqrt(pi)),
     whose two terms cancel as y grows (at y = 1e5 only about six digits would be left);
-    on the tail it is taken from the asymptotic form instead, -2 w R / erfcx(y), which
-    does not cancel."""
+    on the tail it is taken from the asymptotic form instead, -2 w R / erfcx(y) =
+    -2 R / (y (1/sqrt(pi) - w R)), which does not cancel (nor lose R when w underflows,
+    beyond y = 1e154)."""
     y = _clamp(y, lo=0.0)
     small = _erfcx_small(_clamp(y, hi=_SMALL))
     mid = _erfcx_mid(_clamp(y, _SMALL, _MID))
     y_tail = _clamp(y, lo=_MID)
-    wR = _tail_term(y_tail)
+    wR, R = _tail_terms(y_tail)
     tail = (_INV_SQRT_PI - wR) / y_tail
     near = ca.if_else(y <= _SMALL, small, mid)
     value = ca.if_else(y <= _MID, near, tail)
-    slope = ca.if_else(y <= _MID, 2 * y - 2 * _INV_SQRT_PI / near, -2 * wR / tail)
+    slope = ca.if_else(y <= _MID, 2 * y - 2 * _INV_SQRT_PI / near,
+                       -2 * R / (y_tail * (_INV_SQRT_PI - wR)))
     return value, slope
 
 

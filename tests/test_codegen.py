@@ -76,26 +76,33 @@ def test_a_bad_thread_count_is_a_config_error(monkeypatch):
 @pytest.mark.parametrize("n", [0, 1, 5, 8, 1500])
 def test_the_accumulator_is_bitwise_one_mapaccum(n):
     """Runs of power-of-two lengths (here at most 4) give one mapaccum(n)'s numbers."""
-    s, u = ca.SX.sym("s", 2), ca.SX.sym("u", 2)
-    f = ca.Function("step", [s, u], [ca.vertcat(s[1], ca.sin(s[0]) + 0.9 * s[1] + u[0]),
-                                     s[0] * u[1]])
+    s, u, p = ca.SX.sym("s", 2), ca.SX.sym("u", 2), ca.SX.sym("p")
+    f = ca.Function("step", [s, u, p], [ca.vertcat(s[1], ca.sin(s[0]) + 0.9 * s[1] + u[0]),
+                                        s[0] * u[1] + p])
     acc = codegen.Accumulator(f, longest=4)
-    inputs = np.random.default_rng(n).normal(size=(2, n))
-    S, Y = acc.run([0.3, -0.2], inputs, keep_states=True)
+    rng = np.random.default_rng(n)
+    inputs = (rng.normal(size=(2, n)), rng.normal(size=(1, n)))
+    S, Y = acc.run([0.3, -0.2], *inputs, keep_states=True)
     assert S.shape == (2, n) and Y.shape == (1, n)
-    last, _ = acc.run([0.3, -0.2], inputs)
+    last, _ = acc.run([0.3, -0.2], *inputs)
     assert last.shape == (2, 1)
     if n == 0:
         assert np.array_equal(last[:, 0], [0.3, -0.2])      # after no sample: s0
     else:
-        S_ref, Y_ref = (np.array(v) for v in f.mapaccum(n)([0.3, -0.2], inputs))
+        S_ref, Y_ref = (np.array(v) for v in f.mapaccum(n)([0.3, -0.2], *inputs))
         assert np.array_equal(S, S_ref) and np.array_equal(Y, Y_ref)
         assert np.array_equal(last[:, 0], S_ref[:, -1])
     assert all(m & (m - 1) == 0 and m <= 4 for m in acc._runners)
 
 
-def test_the_accumulator_takes_only_powers_of_two():
-    x = ca.SX.sym("s")
-    f = ca.Function("f", [x], [x, x])
+def test_the_accumulator_takes_only_powers_of_two_and_inputs_of_one_length():
+    x, u = ca.SX.sym("s"), ca.SX.sym("u")
+    f = ca.Function("f", [x, u], [x + u, x])
     with pytest.raises(ValueError, match="power of two"):
         codegen.Accumulator(f, longest=1000)
+    acc = codegen.Accumulator(f)
+    with pytest.raises(ValueError, match="one column per sample"):
+        acc.run([0.0], np.zeros(5))
+    g = ca.Function("g", [x, u, ca.SX.sym("p")], [x + u, x])
+    with pytest.raises(ValueError, match="one column per sample"):
+        codegen.Accumulator(g).run([0.0], np.zeros((1, 5)), np.zeros((1, 4)))

@@ -301,7 +301,8 @@ def test_closed_form_slope_of_the_update_equals_automatic_differentiation(p):
     He, Hc, x, dt = (ca.SX.sym(n) for n in ("He", "Hc", "x", "dt"))
     x1, M1 = kernel_update(x, He, Hc, dt, p)
     x2, M2, dM = kernel_update_with_slope(x, He, Hc, dt, p)
-    f = ca.Function("both", [x, He, Hc, dt], [x1, M1, x2, M2, ca.jacobian(M1, He), dM])
+    M_check = local_magnetization(x2, He, Hc, p)          # built by another path
+    f = ca.Function("both", [x, He, Hc, dt], [x1, M1, x2, M_check, ca.jacobian(M1, He), dM])
     rng = np.random.default_rng(3)
     n = 50000
     hc = np.exp(rng.uniform(np.log(100.0), np.log(3e4), n))
@@ -309,7 +310,8 @@ def test_closed_form_slope_of_the_update_equals_automatic_differentiation(p):
     he[:100] = rng.uniform(-2e5, 2e5, 100)
     xs, dts = rng.uniform(0, 1, n), rng.choice([5e-5, 1e-4, 1.0], n)
     out = [np.array(v).ravel() for v in f.map(n)(xs[None], he[None], hc[None], dts[None])]
-    assert np.array_equal(out[0], out[2]) and np.array_equal(out[1], out[3])
+    assert np.array_equal(out[0], out[2])
+    assert np.allclose(out[1], out[3], rtol=1e-14, atol=1e-9)
     assert np.all(np.isfinite(out[5]))
     # relative to the reversible slope 1/eta where the switching part is small
     err = np.abs(out[5] - out[4]) / np.maximum(np.abs(out[4]), 1 / p.eta)

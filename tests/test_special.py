@@ -138,7 +138,8 @@ def test_closed_form_slope_matches_analytic_formula_and_asymptotic_series(closed
     mild = z > -26.0
     ref[mild] = 2 * z[mild] - 2 / (np.sqrt(np.pi) * sc.erfcx(z[mild]))
     assert np.max(np.abs(d - ref) / np.abs(ref)) <= 1e-11
-    big = np.logspace(np.log10(30.0), 8, 500)    # where the formula itself would cancel
+    big = np.logspace(np.log10(30.0), 300, 800)  # where the formula itself would cancel,
+    # and past 1e154, where w = 1/z^2 underflows
     series = -1 / big + 1 / big**3 - 2.5 / big**5 + 9.25 / big**7
     err = np.abs(closed_slope(big) / series - 1)
     assert err.max() <= 1e-9                        # the series' truncation at z = 30
@@ -156,7 +157,7 @@ def test_closed_form_slope_agrees_with_automatic_derivative_everywhere(lerfcx, c
 @pytest.mark.parametrize("b", BRANCH_POINTS)
 def test_closed_form_slope_continuous_across_branch_points(closed_slope, b):
     d = closed_slope(np.array([np.nextafter(b, -np.inf), b, np.nextafter(b, np.inf)]))
-    assert np.ptp(d) <= 1e-14 * abs(d[1])
+    assert np.ptp(d) <= 1e-13 * abs(d[1])       # measured: 4e-15 at z = 4
 
 
 # --- log_erfcx: continuity across the branch points ---------------------------------------

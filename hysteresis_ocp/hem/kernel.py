@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..special import erfcx_parts, erfcx_parts_and_slope, sigmoid
+from ..special import erfcx_parts_and_slope, sigmoid
 
 MODES = ("rate_dependent", "rate_independent", "reversible")
 
@@ -76,15 +76,14 @@ class KernelParameters:
         return math.sqrt(2 / (math.pi * self.gamma * self.eta))
 
 
-def _parts(He, Hc, p: KernelParameters):
-    """erfcx_parts of z1 = -a (He + Hc) and z2 = -a (Hc - He)."""
-    return erfcx_parts(-p.a * (He + Hc)), erfcx_parts(-p.a * (Hc - He))
-
-
 def _parts_and_slopes(He, Hc, p: KernelParameters):
-    """erfcx_parts_and_slope of z1 and z2 (the slope is dropped from expressions that do
-    not use it)."""
+    """erfcx_parts_and_slope of z1 = -a (He + Hc) and z2 = -a (Hc - He)."""
     return erfcx_parts_and_slope(-p.a * (He + Hc)), erfcx_parts_and_slope(-p.a * (Hc - He))
+
+
+def _parts(He, Hc, p: KernelParameters):
+    """erfcx_parts of z1 and z2 (expressions that do not use the slope drop it)."""
+    return tuple(parts[:3] for parts in _parts_and_slopes(He, Hc, p))
 
 
 def log_inverse_erfcx_args(He, Hc, p: KernelParameters):
@@ -135,11 +134,9 @@ def kernel_update_with_slope(x, He, Hc, dt, p: KernelParameters):
 
 
 def _update(x, He, Hc, dt, p: KernelParameters, slope: bool):
-    if p.mode == "reversible":
-        out = (x, _magnetization(x, He, p, None))
-        return (*out, 1 / p.eta + 0 * He) if slope else out
-    if p.mode == "rate_independent":             # x' is piecewise constant in He
-        x_new = relaxed_fraction(x, He, Hc)
+    if p.mode != "rate_dependent":
+        # fractions frozen, or a relay (piecewise constant in He): M' is linear in He
+        x_new = x if p.mode == "reversible" else relaxed_fraction(x, He, Hc)
         out = (x_new, _magnetization(x_new, He, p, None))
         return (*out, 1 / p.eta + 0 * He) if slope else out
     (s1, a1, q1, d1), (s2, a2, q2, d2) = _parts_and_slopes(He, Hc, p)
