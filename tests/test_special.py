@@ -140,7 +140,8 @@ def test_closed_form_slope_matches_analytic_formula_and_asymptotic_series(closed
     assert np.max(np.abs(d - ref) / np.abs(ref)) <= 1e-11
     big = np.logspace(np.log10(30.0), 300, 800)  # where the formula itself would cancel,
     # and past 1e154, where w = 1/z^2 underflows
-    series = -1 / big + 1 / big**3 - 2.5 / big**5 + 9.25 / big**7
+    inv = 1 / big                                  # powers of 1/z: no overflow
+    series = -inv + inv**3 - 2.5 * inv**5 + 9.25 * inv**7
     err = np.abs(closed_slope(big) / series - 1)
     assert err.max() <= 1e-9                        # the series' truncation at z = 30
     assert err[big >= 300].max() <= 1e-13
