@@ -1,6 +1,6 @@
 """Plant simulation speed as a real-time factor (signal seconds per wall-clock second).
 
-Run:  python benchmarks/simulation_speed.py [--seconds 1.0] [--repeat 1]
+Run:  python benchmarks/simulation_speed.py [--seconds 1.0] [--repeat 1] [--runner-build]
 
 For the default grid (configs/oty77.yaml, 8 x 32 kernels), a fine grid (16 x 64) and the
 virtual rig of the experiments (configs/oty77-rig.yaml: distributed rod, sharp kernel on
@@ -11,8 +11,10 @@ time, and first the time of one kernel evaluation, the unit of all of it. The dr
 first run (which also builds the mapaccum runners, see ``codegen.Accumulator``) is
 printed apart; the simulation time is of the runs after it. With ``--repeat N`` those
 are N and the best and the median are printed (the machine's timings vary by tens of
-percent from run to run). Target of issue 2: real-time factor >= 100 on the default
-grid.
+percent from run to run). ``--runner-build`` prints instead how long building
+``mapaccum(n)`` of the default plant step takes for several n (why ``Actuator.simulate``
+uses the power-of-two runs of ``codegen.Accumulator``). Target of issue 2: real-time
+factor >= 100 on the default grid.
 """
 from __future__ import annotations
 
@@ -79,17 +81,31 @@ def kernel_ns(cfg, n: int = 25600, repeats: int = 30) -> float:
     return 1e9 * best / n
 
 
+def runner_build_times(cfg, lengths=(511, 512, 1000, 2048, 5000, 10000, 20000)) -> None:
+    """Time to build ``step_function.mapaccum(n)`` (not to run it), s, for each n."""
+    f = Actuator(cfg).step_function
+    for n in lengths:
+        t0 = time.perf_counter()
+        f.mapaccum(n)
+        print(f"mapaccum({n}) of the plant step: built in {time.perf_counter() - t0:.3f} s")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=1.0)
     p.add_argument("--repeat", type=int, default=1,
                    help="runs of each simulation; the best and the median are printed")
+    p.add_argument("--runner-build", action="store_true",
+                   help="only the build times of mapaccum(n) of the plant step")
     args = p.parse_args()
     if args.repeat < 1:
         p.error(f"--repeat {args.repeat}: must be at least 1")
     cfg = load_config("oty77.yaml")
+    if args.runner_build:
+        return runner_build_times(cfg)
     print(f"one HEM kernel evaluation (value and dM/dH, compiled), default config: "
-          f"{kernel_ns(cfg):.0f} ns")
+          f"{kernel_ns(cfg):.0f} ns ({Actuator(cfg).hem.kernel_function.n_instructions()} "
+          "CasADi instructions)")
     base = read_config_data(resolve_config_path("oty77.yaml"))
     grids = {"default 8x32": load_config("oty77.yaml"),
              "fine 16x64": validate_config(deep_merge(

@@ -69,11 +69,11 @@ class Accumulator:
     and the outputs.
 
     Building ``mapaccum(n)`` costs time that grows with n unevenly (for the plant step: 5
-    ms up to 511 samples, about 0.08 s from 1000 to 5000, 1.1 s at 10 000 and 1.3 s at
-    20 000, where running the default plant over 10 000 samples takes 1.2-1.7 s), and a
-    runner per length would pay it for every new length. Here a horizon is cut into runs
-    of power-of-two lengths up to ``longest`` (10 000 = 19 x 512 + 256 + 16), each
-    runner built once. The steps are the same evaluations in the same order: the numbers
+    ms up to 512 samples, about 0.08 s from 1000 to 5000, 0.9-1.1 s at 10 000 and 1.1-1.3
+    s at 20 000, `python benchmarks/simulation_speed.py --runner-build`; running the
+    default plant over 10 000 samples takes 1.2-1.7 s), and a runner per length would
+    pay it for every new length. Here a horizon is cut into runs of power-of-two lengths
+    up to ``longest`` (10 000 = 19 x 512 + 256 + 16), each runner built once. The steps are the same evaluations in the same order: the numbers
     are bitwise those of one mapaccum(n)."""
 
     def __init__(self, f: ca.Function, longest: int = 512):

@@ -18,6 +18,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from ..codegen import Accumulator
 from .kernel import (KernelParameters, fraction_step, kernel_update,
                      kernel_update_with_slope, local_magnetization, relaxed_fraction)
 
@@ -146,12 +147,14 @@ class HEM:
         H = np.asarray(H, float).ravel()
         x0 = self.relaxed_state(H[0]) if x0 is None else np.asarray(x0, float)
         M0 = float(self.magnetization_function(x0, H[0]))
-        if H.size == 1:
-            return HEMResult(np.array([M0]), x0)
-        run = self.step_function.mapaccum(H.size - 1)
-        X, M = run(x0, H[1:].reshape(1, -1), dt)
-        return HEMResult(np.concatenate([[M0], np.array(M).ravel()]),
-                         np.array(X[:, -1]).ravel())
+        n = H.size - 1
+        X, M = self._runner.run(x0, H[1:].reshape(1, -1), np.full((1, n), float(dt)))
+        return HEMResult(np.concatenate([[M0], M.ravel()]), X[:, -1])
+
+    @cached_property
+    def _runner(self) -> Accumulator:
+        """``step_function`` over a field history (see ``codegen.Accumulator``)."""
+        return Accumulator(self.step_function)
 
 
 def _column(v):
