@@ -2,6 +2,7 @@
 actuator (Section 3.4), with nothing but hocp commands.
 
 Run:  python experiments/identify_rig.py [--out results/identify-rig] [--force]
+           [--params KEY,KEY,...] [--no-voltage]
 
 1. `hocp simulate --plant configs/oty77-rig.yaml` records the rig, with its own sensor
    noise and ADC quantization, at the paper's characterization drives (60 um minor loops
@@ -16,6 +17,9 @@ Run:  python experiments/identify_rig.py [--out results/identify-rig] [--force]
    OUT/oty77-rod-identified-report/. The commands are printed as they run. About 25 min
    on one core (the fit 22 min). The outcome, a negative result (the fitted model is
    not a better description of the rig), is in docs/fit.md.
+
+`--params force.a1_N_per_A_m --no-voltage` is the narrower calibration a user would try
+first, the displacement scale alone (36 s); also a negative result, in docs/fit.md.
 """
 from __future__ import annotations
 
@@ -49,6 +53,10 @@ def hocp(*args):
 def main():
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--out", type=Path, default=ROOT / "results" / "identify-rig")
+    a.add_argument("--params", default=",".join(PARAMS),
+                   help="comma-separated keys to fit (default: the ten the offsets touch)")
+    a.add_argument("--no-voltage", action="store_true",
+                   help="fit the displacement only (hocp fit --no-voltage)")
     a.add_argument("--force", action="store_true", help="replace an earlier run's files")
     args = a.parse_args()
     force = ["--force"] if args.force else []
@@ -61,8 +69,9 @@ def main():
         recordings.append(folder / "simulate.csv")
     t1 = time.perf_counter()
     fitted = args.out / "oty77-rod-identified.yaml"
-    rc = hocp("fit", *recordings, "--config", START, "--params", ",".join(PARAMS),
-              "--out", fitted, "--max-evaluations", 80, *force)
+    rc = hocp("fit", *recordings, "--config", START, "--params", args.params,
+              "--out", fitted, "--max-evaluations", 80, *force,
+              *(["--no-voltage"] if args.no_voltage else []))
     print(f"recorded {len(DRIVES)} drives in {t1 - t0:.0f} s; fit in "
           f"{time.perf_counter() - t1:.0f} s{'' if rc == 0 else ' (stopped early)'}")
 
