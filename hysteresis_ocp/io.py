@@ -44,12 +44,12 @@ def foreign_entries(folder: Path) -> list[str]:
     return sorted(e.name for e in Path(folder).iterdir() if e.name != MARKER and e.name not in listed)
 
 
-def refuse_foreign(path: Path) -> None:
+def refuse_foreign(path: Path, option: str = "--out") -> None:
     """An InputError naming the entries hocp did not write, if there are any."""
     foreign = foreign_entries(path)
     if foreign:
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-        raise InputError(f"--out {path}: holds files hocp did not write ({shown}); they are "
+        raise InputError(f"{option} {path}: holds files hocp did not write ({shown}); they are "
                          "never replaced, even with --force: move them or choose another --out")
 
 
@@ -63,27 +63,34 @@ class ResultFolder:
     moved aside, the new one moved in, and only then the old one deleted, so a failed run
     leaves the old results."""
 
-    def __init__(self, path: str | Path, force: bool):
+    def __init__(self, path: str | Path, force: bool, option: str = "--out"):
         self.path = Path(path)
+        where = f"{option} {self.path}"
         if self.path.exists() and not self.path.is_dir():
-            raise InputError(f"--out {self.path}: exists and is not a folder")
+            raise InputError(f"{where}: exists and is not a folder")
         here = Path.cwd().resolve()
         if self.path.resolve() in (here, *here.parents):
-            raise InputError(f"--out {self.path}: is the working folder or one above it; "
+            raise InputError(f"{where}: is the working folder or one above it; "
                              "name a folder for the results")
         if self.path.exists() and any(self.path.iterdir()):
             if not (self.path / MARKER).exists():
-                raise InputError(f"--out {self.path}: folder holds files hocp did not write; "
-                                 "it is never replaced, even with --force: choose another --out")
+                raise InputError(f"{where}: folder holds files hocp did not write; "
+                                 "it is never replaced, even with --force: choose another folder")
             if not force:
-                raise InputError(f"--out {self.path}: folder already holds results; "
-                                 "choose another --out or pass --force to replace them")
-            refuse_foreign(self.path)
+                raise InputError(f"{where}: folder already holds results; "
+                                 "choose another folder or pass --force to replace them")
+            refuse_foreign(self.path, option)
+        # the results are written next to the folder at the end: say now, not after the
+        # work, if that cannot be done
+        parent = next(p for p in self.path.absolute().parents if p.exists())
+        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+            raise InputError(f"{where}: cannot create it ({parent} is not a writable folder)")
         self._tmp: Path | None = None
 
     def __enter__(self) -> Path:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        os.chmod(self._tmp, 0o777 & ~_umask())   # mkdtemp's 0700 would hide the results
         (self._tmp / MARKER).write_text(_MARKER_HEAD + "\n")
         return self._tmp
 
@@ -99,6 +106,12 @@ class ResultFolder:
         os.replace(self._tmp, self.path)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
@@ -117,7 +130,9 @@ def read_csv_rows(path: str | Path) -> list[list[str]]:
     naming it."""
     path = Path(path)
     try:
-        with open(path, newline="") as fh:
+        # utf-8-sig: spreadsheet programs' "CSV UTF-8" starts with a byte-order mark,
+        # which would otherwise stick to the first column's name
+        with open(path, newline="", encoding="utf-8-sig") as fh:
             return [r for r in csv.reader(fh) if r]
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
@@ -136,6 +151,24 @@ def csv_header(rows: list[list[str]], path: str | Path) -> list[str]:
     return header
 
 
+def numeric_rows(rows: list[list[str]], header: list[str], path: str | Path) -> np.ndarray:
+    """The rows below the header as an array (an empty cell or "nan" is NaN); a short or
+    long row, or a cell that is not a number, is an InputError naming the file, its line
+    and the column."""
+    for line, r in enumerate(rows[1:], start=2):
+        if len(r) != len(header):
+            raise InputError(f"{path}: row {line} has {len(r)} values; the header has "
+                             f"{len(header)} ({', '.join(header)})")
+        for name, v in zip(header, r):
+            try:
+                float(v) if v.strip() else None
+            except ValueError:
+                raise InputError(f"{path}: row {line}, column '{name}': {v.strip()[:20]!r} "
+                                 "is not a number") from None
+    return np.array([[float(v) if v.strip() else np.nan for v in r] for r in rows[1:]],
+                    float).reshape(-1, len(header))
+
+
 def read_table(path: str | Path) -> dict[str, np.ndarray]:
     """A CSV that hocp wrote (header row, numbers, NaN allowed) as named columns."""
     rows = read_csv_rows(path)
@@ -147,6 +180,11 @@ def write_json(path: Path, obj) -> None:
     """Strict JSON: numpy values as numbers and lists, NaN and infinities as null (which
     is what they mean in hocp's summaries: not defined, or not reached)."""
     path.write_text(json.dumps(_finite(obj), indent=2, default=_jsonable, allow_nan=False) + "\n")
+
+
+def as_written(obj):
+    """``obj`` as ``write_json`` stores it and ``json.loads`` gives it back."""
+    return json.loads(json.dumps(_finite(obj), default=_jsonable, allow_nan=False))
 
 
 def _finite(o):
@@ -185,14 +223,9 @@ def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int =
     header = csv_header(rows, path)
     if column not in header:
         raise InputError(f"{path}: no column '{column}' (columns: {', '.join(header)})")
-    try:
-        data = np.array([[float(v) for v in r] for r in rows[1:] if r], float)
-    except ValueError:
-        raise InputError(f"{path}: non-numeric value below the header") from None
-    if data.ndim != 2 or data.shape[0] < min_samples:
+    data = numeric_rows(rows, header, path)
+    if data.shape[0] < min_samples:
         raise InputError(f"{path}: needs at least {min_samples} samples")
-    if data.shape[1] != len(header):
-        raise InputError(f"{path}: rows have {data.shape[1]} values, header has {len(header)}")
     values = data[:, header.index(column)]
     if np.isnan(values[-1]):      # hocp's own files: the last sample holds no interval
         data, values = data[:-1], values[:-1]

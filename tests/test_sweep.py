@@ -51,7 +51,7 @@ def test_interrupted_sweep_resumes_and_same_seed_gives_same_numbers(tmp_path):
     assert hocp("run", str(exp), "--out", str(out), "--quiet").returncode == 0
     first = table(out)
     kept = (out / "runs/500Hz/unit.json").stat().st_mtime_ns
-    (out / "runs/1000Hz/unit.json").unlink()                 # as if stopped mid-case
+    (out / "runs/1000Hz/unit.json").write_text('{"status": "done"}')  # not a record: rerun
     again = hocp("run", str(exp), "--out", str(out))
     assert again.returncode == 0, again.stderr
     assert "1 of 2 cases already finished" in again.stdout
@@ -60,6 +60,30 @@ def test_interrupted_sweep_resumes_and_same_seed_gives_same_numbers(tmp_path):
     other = tmp_path / "other"                               # a fresh folder, same files
     assert hocp("run", str(exp), "--out", str(other), "--quiet", "--jobs", "1").returncode == 0
     assert table(other) == first
+
+
+def test_tables_of_a_stopped_sweep_list_the_cases_not_run(tmp_path):
+    """What `hocp run` writes after an interrupt: the cases without a record are "not
+    run" rows, and the finished ones keep their numbers."""
+    from hysteresis_ocp.experiment import tables
+    from hysteresis_ocp.experiment.sweep import Experiment
+    exp_file = experiment(tmp_path)
+    out = tmp_path / "res"
+    assert hocp("run", str(exp_file), "--out", str(out), "--quiet").returncode == 0
+    first = {(r["run"], r["controller"]): r for r in table(out)}
+    (out / "runs/1000Hz/unit.json").unlink()                 # as if stopped mid-case
+    exp = Experiment.load(exp_file)
+    records = tables.load_records(out / "runs", exp.units)
+    rows = tables.rows(records, exp.spec)
+    tables.write_tables(tmp_path, "again", rows, exp.spec, records)
+    again = {(r["run"], r["controller"]): r for r in table(tmp_path, "again")}
+    assert again.keys() == first.keys()
+    for key, row in again.items():
+        if key[0] == "500Hz":
+            assert row == first[key]
+        else:
+            assert (row["status"], row["reason"], row["percent_rms_error"]) == ("failed", "not run", "nan")
+    assert "failed: not run" in (tmp_path / "again.md").read_text()
 
 
 def test_a_failing_case_is_recorded_and_the_others_finish(tmp_path):
@@ -137,12 +161,22 @@ def test_a_folder_of_another_experiment_is_not_touched_without_force(tmp_path):
     ("sweep: {design.ocp.reference.periods: [2.0]}\n", None, ["ocp.reference.periods", "no effect"]),
     ("sweep: {plant.rig.sample_rate_Hz: [20000.0]}\n", None, ["sample_rate_Hz", "equal"]),
     ("name: other\n", None, ["key 'name' given twice"]),
+    ("paper: {bang_bang: {500: 1.0}}\n", None, ["paper", "'bang_bang': not a controller"]),
+    ("", "[{frequency_Hz: 500, periods: 1.0e+300}]", ["cases (500Hz_1e+300p-10um): periods 1e+300",
+                                                   "at most 10000000"]),
 ])
 def test_malformed_experiment_files_give_one_line_naming_the_key(tmp_path, extra, cases, fragments):
     kw = {"extra": extra} if cases is None else {"extra": extra, "cases": cases}
     exp = experiment(tmp_path, **kw)
     assert_clean_error(hocp("run", str(exp), "--out", str(tmp_path / "res")), *fragments)
     assert not (tmp_path / "res").exists()
+
+
+def test_a_long_swept_value_gets_a_short_folder_name():
+    from hysteresis_ocp.experiment.sweep import _id_value
+    long = "x" * 300
+    assert _id_value(0.005) == "0.005" and _id_value("y" * 32) == "y" * 32
+    assert len(_id_value(long)) == 32 and _id_value(long) != _id_value(long[:-1] + "z")
 
 
 def test_jobs_must_be_positive(tmp_path):

@@ -62,7 +62,8 @@ def run(args) -> int:
     folder = Path(args.out or f"results/{exp.spec.name}")
     _claim(folder, exp, args.force)
     runs = folder / "runs"
-    todo = [u for u in exp.units if _status(runs / u["id"]) != "done"]
+    todo = [u for u in exp.units
+            if (tables.read_record(runs / u["id"], u) or {}).get("status") != "done"]
     skipped = len(exp.units) - len(todo)
     if not args.quiet and skipped:
         print(f"{skipped} of {len(exp.units)} cases already finished in {folder}; running the rest")
@@ -96,7 +97,7 @@ def run(args) -> int:
         finally:
             bar.close()
             pool.shutdown(wait=True, cancel_futures=True)
-    records = tables.load_records(runs, [u["id"] for u in exp.units])
+    records = tables.load_records(runs, exp.units)
     table = tables.rows(records, exp.spec)
     tables.write_tables(folder, exp.spec.name, table, exp.spec, records)
     figs = tables.figures(folder, runs, records, exp.spec)
@@ -133,16 +134,6 @@ def limit_blas_threads() -> None:
     os.environ.setdefault("HOCP_THREADS", "1")
 
 
-def _status(unit_folder: Path) -> str | None:
-    f = unit_folder / "unit.json"
-    if not f.exists():
-        return None
-    try:
-        return json.loads(f.read_text()).get("status")
-    except (OSError, ValueError):
-        return None
-
-
 def _claim(folder: Path, exp: Experiment, force: bool) -> None:
     """Make ``folder`` this experiment's: new, or resumed if it holds the same experiment;
     with ``force``, an earlier hocp results folder is discarded; a folder of anything
@@ -151,6 +142,8 @@ def _claim(folder: Path, exp: Experiment, force: bool) -> None:
     if folder.resolve() in (here, *here.parents):
         raise InputError(f"--out {folder}: is the working folder or one above it")
     manifest = folder / "experiment.json"
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"--out {folder}: exists and is not a folder")
     if folder.exists() and any(folder.iterdir()):
         if not (folder / io.MARKER).exists():
             raise InputError(f"--out {folder}: holds files hocp did not write; choose another --out")

@@ -32,7 +32,7 @@ from ..config.loader import (ConfigError, at_key_path, deep_merge, format_valida
 from ..config.schema import ActuatorConfig
 from ..control.closed_loop import CONTROLLERS, ClosedLoop
 from ..control.pi import PIGains
-from ..errors import check_frequency
+from ..errors import check_frequency, sample_count
 from ..ocp import tracking_problem
 from ..ocp.continuation import solve_with_continuation, stage_configs
 from ..ocp.windows import solve_tracking
@@ -86,6 +86,14 @@ class ExperimentSpec(_Spec):
             raise ValueError("letters, digits, '_', '-', '.' only (it names the results folder)")
         return v
 
+    @field_validator("paper")
+    @classmethod
+    def _paper(cls, v):
+        for k in v:
+            if k not in CONTROLLERS:
+                raise ValueError(f"{k!r}: not a controller (allowed: {', '.join(CONTROLLERS)})")
+        return v
+
     @field_validator("controllers")
     @classmethod
     def _unique(cls, v):
@@ -105,6 +113,15 @@ class ExperimentSpec(_Spec):
                 raise ValueError(f"{k!r}: has no effect here (the cases set the reference; the "
                                  "optimizer and the PI gains use the design config)")
         return v
+
+
+def _id_value(v) -> str:
+    """A swept value as part of a run's folder name: as written, or, if long, its first
+    24 characters and a hash of the rest (folder names have a length limit)."""
+    text = str(v)
+    if len(text) <= 32:
+        return text
+    return f"{text[:24]}~{hashlib.sha256(text.encode()).hexdigest()[:7]}"
 
 
 class Experiment:
@@ -137,6 +154,8 @@ class Experiment:
                 raise ConfigError(f"{path}: design and plant rig.sample_rate_Hz differ "
                                   f"({rates[0]:g} and {rates[1]:g} Hz); they must be equal")
             check_frequency(u["frequency_Hz"], rates[0], f"{path}: cases: frequency_Hz")
+            sample_count(u["periods"], u["frequency_Hz"], 1.0 / rates[0],
+                         f"{path}: cases ({u['id']}): periods")
             if any(c != "pi" for c in spec.controllers):
                 stage_configs(design)        # a design kernel the optimizer can take
             dumps.append([design.model_dump(), plant.model_dump()])
@@ -168,7 +187,8 @@ class Experiment:
                 values = dict(zip(keys, combo))
                 periods = case.periods or s.reference.periods
                 amplitude = case.amplitude_m or s.reference.amplitude_m
-                parts = [f"{case.frequency_Hz:g}Hz"] + [f"{k.split('.')[-1]}={v}" for k, v in values.items()]
+                parts = [f"{case.frequency_Hz:g}Hz"] + [f"{k.split('.')[-1]}={_id_value(v)}"
+                                                       for k, v in values.items()]
                 if case.periods or case.amplitude_m:
                     parts.insert(1, f"{periods:g}p-{amplitude * 1e6:g}um")
                 units.append({"id": "_".join(parts).replace("/", "-"), "frequency_Hz": case.frequency_Hz,
@@ -248,10 +268,10 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
     t0 = time.perf_counter()
     shared = {} if shared is None else shared
     out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
     record = {"id": unit["id"], "frequency_Hz": unit["frequency_Hz"], "periods": unit["periods"],
               "amplitude_m": unit["amplitude_m"], "values": unit["values"], "runs": {}}
     try:
+        out.mkdir(parents=True, exist_ok=True)
         exp = Experiment(ExperimentSpec.model_validate(spec_data), Path(source))
         design, plant = exp.configs(unit)
         spec = exp.spec
@@ -323,8 +343,11 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         record["reason"] = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
         record["traceback"] = traceback.format_exc()
     record["wall_s"] = time.perf_counter() - t0
-    io.write_json(out / ".unit.json.tmp", record)
-    (out / ".unit.json.tmp").replace(out / "unit.json")      # last, atomically: "finished"
+    try:
+        io.write_json(out / ".unit.json.tmp", record)
+        (out / ".unit.json.tmp").replace(out / "unit.json")  # last, atomically: "finished"
+    except OSError as exc:        # the sweep's tables still get the record
+        record.update(status="failed", reason=f"cannot write {out}: {exc.strerror or exc}")
     return record
 
 

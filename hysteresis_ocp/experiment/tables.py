@@ -75,13 +75,36 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
     (folder / f"{name}.md").write_text("\n".join(lines) + "\n")
 
 
-def load_records(runs: Path, ids: list[str]) -> list[dict]:
-    out = []
-    for i in ids:
-        f = runs / i / "unit.json"
-        out.append(json.loads(f.read_text()) if f.exists()
-                   else {"id": i, "status": "failed", "reason": "not run", "runs": {}})
-    return out
+def read_record(unit_folder: Path, unit: dict) -> dict | None:
+    """The record a case left in ``unit_folder/unit.json`` (``run_unit`` writes it last,
+    as the mark of a finished case), or None if there is none or it is not a record of
+    this case in the form ``run_unit`` writes (edited, truncated, or an older version's):
+    such a case counts as not run, and a resumed sweep runs it again."""
+    try:
+        rec = json.loads((unit_folder / "unit.json").read_text())
+    except (OSError, ValueError):
+        return None
+    fields = ("id", "frequency_Hz", "periods", "amplitude_m", "values")
+    if (not isinstance(rec, dict) or rec.get("status") not in ("done", "failed")
+            or any(rec.get(k) != io.as_written(unit[k]) for k in fields)
+            or not isinstance(rec.get("runs"), dict)):
+        return None
+    for run in rec["runs"].values():
+        if not isinstance(run, dict) or run.get("status") not in ("done", "failed"):
+            return None
+        try:
+            [_number(run.get(k)) for k in ("percent_rms_error", "percent_rms_error_true")]
+        except (TypeError, ValueError):
+            return None
+    return rec
+
+
+def load_records(runs: Path, units: list[dict]) -> list[dict]:
+    """Every case's record, in order; a case without a valid one is a failed "not run"."""
+    return [read_record(runs / u["id"], u)
+            or {**{k: u[k] for k in ("id", "frequency_Hz", "periods", "amplitude_m", "values")},
+                "status": "failed", "reason": "not run", "runs": {}}
+            for u in units]
 
 
 def figures(folder: Path, runs: Path, records: list[dict], spec) -> list[str]:
