@@ -143,7 +143,7 @@ def test_displacement_alone_cannot_fix_the_scale_of_M(truth, clean):
 
 
 def write_csv(path, header, rows):
-    path.write_text(",".join(header) + "\n" + "".join(",".join(f"{v:.8g}" for v in row) + "\n"
+    path.write_text(",".join(header) + "\n" + "".join(",".join(v if isinstance(v, str) else f"{v:.8g}" for v in row) + "\n"
                                                       for row in rows))
     return path
 
@@ -162,6 +162,11 @@ def good_rows(n=40, dt=1e-4):
     (["t_s", "i_A", "y_m"], [r if k != 5 else [r[0], np.nan, r[2]] for k, r in enumerate(good_rows())],
      "column 'i_A' has NaN"),
     (["t_s", "i_A", "y_m"], good_rows(10), "10 samples; a recording needs at least 20"),
+    (["t_s", "i_A", "y_m"], [[t, i, 2e-6] for t, i, _ in good_rows()], "column 'y_m' is constant"),
+    (["t_s", "i_A", "y_m"], [r if k != 3 else [r[0], "0.1x", r[2]] for k, r in enumerate(good_rows())],
+     "row 5, column 'i_A': '0.1x' is not a number"),
+    (["t_s", "i_A", "y_m"], [r if k != 3 else r[:2] for k, r in enumerate(good_rows())],
+     "row 5 has 2 values; the header has 3"),
 ])
 def test_unusable_recordings_are_refused(tmp_path, header, rows, fragment):
     f = write_csv(tmp_path / "rec.csv", header, rows)
@@ -225,6 +230,16 @@ def test_cli_writes_a_config_every_command_loads(cli_case):
                        "bad.csv", "no displacement column")
     assert (d / "fitted.yaml").read_bytes() == before and not (d / "other.yaml").exists()
     assert not (d / "other-report").exists()
+    # even --force replaces only a config hocp fit wrote: never the start config itself
+    start = (d / "start.yaml").read_bytes()
+    assert_clean_error(hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--params",
+                            "force.a1_N_per_A_m", "--out", "start.yaml", "--force", cwd=d),
+                       "--out start.yaml", "hocp fit did not write", "never replaced")
+    assert (d / "start.yaml").read_bytes() == start and not (d / "start-report").exists()
+    (d / "afile").write_text("mine")       # --report is named when it is the culprit
+    assert_clean_error(hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--params",
+                            "force.a1_N_per_A_m", "--out", "other.yaml", "--report", "afile", cwd=d),
+                       "--report afile: exists and is not a folder")
     # a fit stopped before converging says so where the next command will read it
     short = hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--params",
                  "force.a1_N_per_A_m", "--out", "short.yaml", "--max-evaluations", "1", cwd=d)

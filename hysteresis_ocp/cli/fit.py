@@ -48,6 +48,14 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
+def _written_by_fit(path: Path) -> bool:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.readline().startswith("# Fitted by hocp fit")
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
 def run(args) -> int:
     cfg = load_config(args.config)
     names = [n.strip() for n in args.params.split(",") if n.strip()]
@@ -62,10 +70,13 @@ def run(args) -> int:
         raise InputError(f"--out {out}: is a folder; name a .yaml file")
     if out.exists() and not args.force:
         raise InputError(f"--out {out}: exists; choose another name or pass --force to replace it")
+    if out.exists() and not _written_by_fit(out):
+        raise InputError(f"--out {out}: a config hocp fit did not write (no '# Fitted by hocp "
+                         "fit' first line); it is never replaced, even with --force")
     if not out.parent.is_dir():
         raise InputError(f"--out {out}: folder {out.parent} does not exist")
     report_dir = Path(args.report) if args.report else out.with_name(out.stem + "-report")
-    folder = io.ResultFolder(report_dir, args.force)
+    folder = io.ResultFolder(report_dir, args.force, "--report" if args.report else "--out")
     recordings = [read_recording(p, cfg.rig.sample_rate_Hz) for p in args.data]
     problem = Problem(cfg, names, recordings, skip_s=args.skip_s,
                       use_voltage=not args.no_voltage)

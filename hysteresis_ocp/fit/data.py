@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import csv_header, read_csv_rows
+from ..io import csv_header, numeric_rows, read_csv_rows
 
 CURRENT = ("i_meas_A", "i_A")
 DISPLACEMENT = ("y_meas_m", "y_m")
@@ -75,13 +75,8 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
         cols[role] = found[0]
     if "t_s" not in header:
         raise InputError(f"{path}: no column 't_s'; needs {COLUMNS_HELP}; has {', '.join(header)}")
-    if any(len(r) != len(header) for r in rows[1:]):
-        raise InputError(f"{path}: every row needs {len(header)} values, as the header")
-    try:
-        data = np.array([[float(v) for v in r] for r in rows[1:]], float)
-    except ValueError:
-        raise InputError(f"{path}: non-numeric value below the header") from None
-    n = data.shape[0] if data.ndim == 2 else 0
+    data = numeric_rows(rows, header, path)
+    n = data.shape[0]
     if n < MIN_SAMPLES:
         raise InputError(f"{path}: {n} samples; a recording needs at least {MIN_SAMPLES}")
 
@@ -111,5 +106,8 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
     if "V_amp_V" in header:
         V_amp = column("V_amp_V")
         cols.setdefault("voltage", "V_amp_V")
-    return Recording(path, t - t[0], column(cols["current"]), column(cols["displacement"]),
-                     V_dac, V_amp, cols)
+    y = column(cols["displacement"])
+    if np.ptp(y) == 0.0:       # the fit's errors are in percent of the peak to peak
+        raise InputError(f"{path}: column '{cols['displacement']}' is constant; a recording "
+                         "needs a displacement that varies")
+    return Recording(path, t - t[0], column(cols["current"]), y, V_dac, V_amp, cols)
