@@ -1,6 +1,8 @@
 """Errors that reach a user as one line (no traceback) and a non-zero exit code."""
 from __future__ import annotations
 
+import math
+
 from .config.loader import ConfigError
 from .plant.actuator import CoilSolveError, ModelRangeError
 
@@ -11,6 +13,10 @@ class InputError(ValueError):
 
 USER_ERRORS = (ConfigError, InputError, ModelRangeError, CoilSolveError)
 
+# no signal of more samples is built (1000 s at 10 kHz, 80 MB a column): a larger count is
+# a mistyped number, refused before anything is allocated
+MAX_HORIZON_SAMPLES = 10_000_000
+
 
 def check_frequency(freq: float, sample_rate: float, option: str = "--freq") -> None:
     """A sine frequency the rig can represent: above 0, below its Nyquist frequency."""
@@ -18,3 +24,17 @@ def check_frequency(freq: float, sample_rate: float, option: str = "--freq") -> 
     if not 0 < freq < nyquist:
         raise InputError(f"{option} {freq:g}: must be > 0 and below the Nyquist frequency "
                          f"{nyquist:g} Hz of the {sample_rate:g} Hz rig")
+
+
+def sample_count(periods: float, freq: float, dt: float, option: str = "--periods",
+                 limit: int = MAX_HORIZON_SAMPLES) -> int:
+    """Samples of ``dt`` in ``periods`` periods of ``freq`` (rounded), checked to be
+    finite, positive and at most ``limit`` before any array of them exists."""
+    if not (periods > 0 and math.isfinite(periods)):
+        raise InputError(f"{option} {periods:g}: must be > 0 and finite")
+    n = periods / freq / dt
+    if not n < limit + 0.5:
+        count = f"{n:.0f}" if n < 1e15 else f"{n:.3g}"
+        raise InputError(f"{option} {periods:g}: {count} samples of {dt:g} s at {freq:g} Hz; "
+                         f"at most {limit} ({limit * dt:g} s)")
+    return int(round(n))

@@ -2,6 +2,7 @@
 that writes what it promises."""
 import csv
 import json
+import os
 import subprocess
 import sys
 
@@ -82,13 +83,17 @@ def test_an_unexpected_failure_is_one_line_with_its_own_exit_code(monkeypatch, c
     ("t_s,V_dac_V\n0,0.1\n0.0002,0.2\n0.0003,0.1\n", "uniformly spaced"),
     ("t_s,volts\n0,0.1\n0.0001,0.2\n", "no column 'V_dac_V'"),
     ("t_s,V_dac_V\n0,0.1\n", "at least 2 samples"),
-    ("t_s,V_dac_V\n0,x\n0.0001,0.2\n", "non-numeric"),
+    ("t_s,V_dac_V\n0,x\n0.0001,0.2\n", "row 2, column 'V_dac_V': 'x' is not a number"),
+    ("t_s,V_dac_V\n0,0.1\n0.0001\n0.0002,0.1\n", "row 3 has 1 values; the header has 2"),
+    ("t_s,V_dac_V\n0,0.1\n0.0001,\n0.0002,0.1\n", "column 'V_dac_V' (or t_s) contains NaN"),
+    # a spreadsheet's "CSV UTF-8" (byte-order mark): the t_s column is still found
+    ("\ufefft_s,V_dac_V\n0,0.1\n0.5,0.2\n7,0.1\n", "uniformly spaced"),
     ("t_s,V_dac_V\n0,0.1\n0.0001,-11\n0.0002,0.1\n", "-11 V at row 3, beyond the DAC range +-10 V"),
     ("t_s,V_dac_V,V_dac_V\n0,0.1,0.2\n0.0001,0.2,0.3\n", "column 'V_dac_V' appears twice"),
 ])
 def test_bad_input_csv(tmp_path, content, fragment):
     f = tmp_path / "u.csv"
-    f.write_text(content)
+    f.write_text(content, encoding="utf-8")
     assert_clean_error(hocp("simulate", "--input", str(f), "--out", str(tmp_path / "o")),
                        str(f), fragment)
 
@@ -112,6 +117,13 @@ def test_run_writes_results_and_never_overwrites(quick_config, tmp_path):
     forced = hocp("simulate", "--plant", str(quick_config), "--freq", "200", "--periods", "1",
                   "--out", str(out), "--force", "--quiet")
     assert forced.returncode == 0 and len(list(csv.reader(open(out / "simulate.csv")))) == 52
+    mask = os.umask(0)
+    os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~mask     # not the temporary folder's 0700
+    (tmp_path / "afile").write_text("mine")               # nowhere to create the folder:
+    assert_clean_error(hocp("simulate", "--plant", str(quick_config), "--freq", "200", "--out",
+                            str(tmp_path / "afile" / "run")),        # said before the work
+                       "afile/run: cannot create it", "is not a writable folder")
 
 
 def test_csv_input_round_trip(quick_config, tmp_path):
@@ -165,7 +177,7 @@ def test_solve_writes_control_files(tmp_path):
     assert proc.returncode == 0 and summary["success"], proc.stderr
     assert summary["percent_rms_error_predicted"] < 0.1
     assert {p.name for p in out.iterdir()} == {".hocp-results", "control.csv", "control.mat", "summary.json",
-                                                "solve.png"}
+                                                "solve.png", "playback.csv"}
     assert [s["width_A_per_m"] for s in summary["continuation"]] == [10000.0, 3000.0, 1000.0]
     rows = list(csv.DictReader(open(out / "control.csv")))
     lead = summary["lead_in_samples"]
@@ -176,6 +188,11 @@ def test_solve_writes_control_files(tmp_path):
     import scipy.io
     mat = scipy.io.loadmat(out / "control.mat")
     assert mat["V_dac_V"].size == lead + 5 and mat["Ts_s"].item() == pytest.approx(1e-4)
+    # what a board plays: here no protocol, so the drive alone, from t = 0, no gaps
+    play = list(csv.DictReader(open(out / "playback.csv")))
+    assert [r["V_dac_V"] for r in play] == [r["V_dac_V"] for r in rows[:-1]]
+    assert float(play[0]["t_s"]) == 0 and {r["drive"] for r in play} == {"1"}
+    assert mat["n_protocol"].item() == 0 and mat["V_playback_V"].size == lead + 5
 
 
 def test_force_never_replaces_a_folder_hocp_did_not_write(quick_config, tmp_path):
@@ -240,3 +257,11 @@ def test_simulated_csv_feeds_back_as_input(quick_config, tmp_path):
     a = list(csv.DictReader(open(first / "simulate.csv")))
     b = list(csv.DictReader(open(second / "simulate.csv")))
     assert len(a) == len(b) and all(x["y_m"] == y["y_m"] for x, y in zip(a, b))
+
+
+def test_negative_numbers_in_exponent_form_are_values():
+    from hysteresis_ocp.cli.main import build_parser
+    args = build_parser().parse_args(["simulate", "--freq", "500", "--offset", "-1e-3"])
+    assert args.offset == -1e-3
+    args = build_parser().parse_args(["simulate", "--freq", "500", "--offset", "-.5E+1"])
+    assert args.offset == -5.0

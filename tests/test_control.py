@@ -1,6 +1,7 @@
 """Control: the discrete PI law against the continuous one, the closed loop and the
 linearization against an independent scipy computation in the linear limit, margins of
 a loop with known margins, and the perturbation loop (33)-(34)."""
+import csv
 import json
 
 import numpy as np
@@ -283,6 +284,39 @@ def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_pat
                                 "--controller", "hybrid", "--feedforward", str(sol / "control.csv"),
                                 "--plant", str(quick_plant), "--config", str(quick_plant),
                                 "--out", str(tmp_path / "other")), "solved for another reference")
+    # the same drive without hocp's empty last row: the same run
+    rows = list(csv.reader(open(sol / "control.csv")))
+    col = {name: j for j, name in enumerate(rows[0])}
+    (tmp_path / "copy").mkdir()
+
+    def edited(name, edit=None, summary=None):
+        f = tmp_path / "copy" / name
+        new = [list(r) for r in rows]
+        if edit:
+            edit(new)
+        f.write_text("".join(",".join(r) + "\n" for r in new))
+        if summary is not None:
+            f.with_name("summary.json").write_text(json.dumps(summary))
+        return f
+
+    def track(ff, controller="open-loop", out="o"):
+        return hocp("track", "--freq", "500", "--amplitude", "10", "--controller", controller,
+                    "--feedforward", str(ff), "--plant", str(quick_plant), "--config",
+                    str(quick_plant), "--out", str(tmp_path / out), "--quiet")
+
+    short = edited("short.csv", lambda r: r.pop())
+    assert track(short, out="short").returncode == 0
+    assert json.loads((tmp_path / "short/summary.json").read_text())["percent_rms_error_true"] \
+        == s["percent_rms_error_true"]
+    # what no rig should be driven with is refused, naming the file
+    far = edited("far.csv", lambda r: r[3].__setitem__(col["V_dac_V"], "50"))
+    assert_clean_error(track(far), str(far), "50 V at row 4, beyond the DAC range")
+    hole = edited("hole.csv", lambda r: r[2].__setitem__(col["y_pred_m"], "nan"))
+    assert_clean_error(track(hole, "hybrid"), str(hole), "'y_pred_m' is not a number at row 3")
+    failed = edited("control.csv", summary={"success": False, "status": "Maximum_Iterations_Exceeded"})
+    assert_clean_error(track(failed, "hybrid"), str(failed), "did not succeed",
+                       "Maximum_Iterations_Exceeded")
+    assert not (tmp_path / "o").exists()
 
 
 def test_the_protocol_read_from_the_cache_gives_the_same_runs(tmp_path, monkeypatch):

@@ -4,6 +4,9 @@ from __future__ import annotations
 import argparse
 import math
 
+import numpy as np
+
+from .. import io
 from ..config import load_config
 from ..errors import InputError
 
@@ -31,3 +34,15 @@ def load_design_and_plant(args):
 def check_positive(value: float, option: str) -> None:
     if not (value > 0 and math.isfinite(value)):
         raise InputError(f"{option} {value:g}: must be > 0 and finite")
+
+
+def read_dac_csv(path, plant) -> np.ndarray:
+    """The V_dac_V column of a voltage file at the plant's sample rate, refused where it
+    leaves the DAC range (the rig would clip it without a word)."""
+    u = io.read_signal_csv(path, "V_dac_V", 1.0 / plant.rig.sample_rate_Hz)
+    full = plant.rig.dac.range_V
+    if np.max(np.abs(u)) > full:
+        k = int(np.argmax(np.abs(u)))
+        raise InputError(f"{path}: V_dac_V is {u[k]:g} V at row {k + 2}, beyond the "
+                         f"DAC range +-{full:g} V (rig.dac.range_V), which would clip it")
+    return u

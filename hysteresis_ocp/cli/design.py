@@ -2,7 +2,9 @@
 running on the rig for a sine reference)."""
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -15,7 +17,7 @@ from .. import io
 from ..control import plots
 from ..ocp.problem import sine_reference
 from ..plant import Actuator
-from .common import add_output_options, check_positive
+from .common import add_output_options, check_positive, read_dac_csv
 
 DEFAULT_PLANT = "oty77-rig.yaml"
 
@@ -42,8 +44,8 @@ def _gains(args, design) -> PIGains:
     kp = pi.K_P_V_per_ppm if args.kp is None else args.kp
     ti = pi.integral_time_s if args.integral_time is None else args.integral_time
     if not (kp > 0 and math.isfinite(kp)):
-        raise InputError(f"--kp {kp:g}: must be > 0 and finite (without feedback: "
-                         "--controller open-loop)")
+        hint = " (without feedback: --controller open-loop)" if getattr(args, "command", None) == "track" else ""
+        raise InputError(f"--kp {kp:g}: must be > 0 and finite{hint}")
     check_positive(ti, "--integral-time")
     return PIGains.from_ppm(kp, ti, design.geometry.length_m)
 
@@ -185,6 +187,19 @@ def add_track_parser(sub) -> None:
     p.set_defaults(run=run_track)
 
 
+def _refuse_failed_solve(path) -> None:
+    """A control.csv whose hocp solve did not succeed (its summary.json beside it says
+    so) is not a feedforward: refused, naming the solve's status."""
+    summary = Path(path).with_name("summary.json")
+    try:
+        info = json.loads(summary.read_text())
+    except (OSError, ValueError):
+        return
+    if isinstance(info, dict) and info.get("success") is False:
+        raise InputError(f"--feedforward {path}: its solve did not succeed ({summary}: status "
+                         f"{info.get('status')}); a failed solve's input is not used")
+
+
 def run_track(args) -> int:
     design = load_config(args.config)
     plant = load_config(args.plant)
@@ -199,12 +214,14 @@ def run_track(args) -> int:
     gains = _gains(args, design)
     u_ff = None
     if args.feedforward is not None:
-        u_ff = io.read_signal_csv(args.feedforward, "V_dac_V", dt)
+        ff = args.feedforward
+        _refuse_failed_solve(ff)
+        u_ff = read_dac_csv(ff, plant)
         n = u_ff.size
         # hocp solve's files start with a lead-in (rows at t < 0): the reference starts
         # at t = 0; before it the rod rests (PI) or follows the predicted path (hybrid)
-        table = io.read_table(args.feedforward)
-        t = table["t_s"][:n + 1] if "t_s" in table else dt * np.arange(n + 1)
+        table = io.read_table(ff)
+        t = (table["t_s"][0] if "t_s" in table else 0.0) + dt * np.arange(n + 1)
         n_lead = int(np.sum(t < -1e-12))
         if args.periods is not None and round(args.periods / args.freq / dt) != n - n_lead:
             raise InputError(f"--periods {args.periods:g}: {round(args.periods / args.freq / dt)} "
@@ -212,15 +229,21 @@ def run_track(args) -> int:
         r = np.where(t >= -1e-12, args.amplitude * 1e-6 * np.sin(2 * np.pi * args.freq * t), 0.0)
         solved_for = table.get("r_m")
         if solved_for is not None:         # hocp solve's file: it says what it was solved for
-            both = np.isfinite(solved_for[:n + 1]) & (t >= -1e-12)
-            gap = np.max(np.abs(solved_for[:n + 1][both] - r[both]), initial=0.0)
+            m = min(solved_for.size, n + 1)
+            both = np.isfinite(solved_for[:m]) & (t[:m] >= -1e-12)
+            gap = np.max(np.abs(solved_for[:m][both] - r[:m][both]), initial=0.0)
             if gap > 1e-3 * args.amplitude * 1e-6:
-                raise InputError(f"--feedforward {args.feedforward}: solved for another reference "
+                raise InputError(f"--feedforward {ff}: solved for another reference "
                                  f"(its r_m differs from the --freq {args.freq:g} Hz, --amplitude "
                                  f"{args.amplitude:g} um sine by up to {gap * 1e6:.3g} um)")
         pred = table.get("y_pred_m")
-        if controller == "hybrid" and pred is not None:
-            r = np.where(t >= -1e-12, r, pred[:n + 1])
+        if controller == "hybrid" and pred is not None and n_lead:
+            bad = np.flatnonzero(~np.isfinite(pred[:n_lead]))
+            if bad.size:
+                raise InputError(f"--feedforward {ff}: column 'y_pred_m' is not a number at "
+                                 f"row {bad[0] + 2}, in the lead-in (t < 0), where the hybrid "
+                                 "feeds back about it")
+            r[:n_lead] = pred[:n_lead]
     else:
         periods = 4.25 if args.periods is None else args.periods
         check_positive(periods, "--periods")

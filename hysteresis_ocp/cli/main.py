@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
+import warnings
 
 from .. import __version__
 from ..errors import USER_ERRORS
@@ -13,8 +15,16 @@ from . import design, fit, run, simulate, solve
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # argparse takes "-1e-3" for an option (its pattern has no exponent): a value here
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
     def error(self, message):  # one line, no usage dump
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,8 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # numpy's floating-point warnings ("overflow encountered in exp") would precede the
+    # one-line error: the non-finite values they announce are refused where they arise
     try:
-        return args.run(args)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=RuntimeWarning, message=".* encountered in ")
+            return args.run(args)
     except USER_ERRORS as exc:
         print(f"hocp {args.command}: error: {exc}", file=sys.stderr)
         return 2

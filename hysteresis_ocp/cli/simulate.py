@@ -5,13 +5,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, check_frequency
+from ..errors import InputError, check_frequency, sample_count
 from .. import io
 from ..experiment import plots
 from ..experiment.facts import magnetization_peak_current
 from ..plant import Actuator
 from ..plant.protocol import prepare, run_drive
-from .common import add_config_options, add_output_options, check_positive, load_design_and_plant
+from .common import (add_config_options, add_output_options, check_positive,
+                     load_design_and_plant, read_dac_csv)
 
 HELP = """Open-loop drive of the plant: a sine of --freq Hz and --amplitude DAC volts (or the
 samples of --input CSV), after the config's magnetization protocol. Writes simulate.csv
@@ -43,21 +44,19 @@ def run(args) -> int:
     _, plant = load_design_and_plant(args)
     dt = 1.0 / plant.rig.sample_rate_Hz
     if args.input is not None:
-        u = io.read_signal_csv(args.input, "V_dac_V", dt)
-        full = plant.rig.dac.range_V
-        if np.max(np.abs(u)) > full:
-            k = int(np.argmax(np.abs(u)))
-            raise InputError(f"{args.input}: V_dac_V is {u[k]:g} V at row {k + 2}, beyond the "
-                             f"DAC range +-{full:g} V (rig.dac.range_V), which would clip it")
+        u = read_dac_csv(args.input, plant)
         label, default_out = Path(args.input).name, f"results/simulate-{Path(args.input).stem}"
     else:
         check_frequency(args.freq, plant.rig.sample_rate_Hz)
         check_positive(args.periods, "--periods")
         full = plant.rig.dac.range_V
+        for option, value in (("--amplitude", args.amplitude), ("--offset", args.offset)):
+            if not np.isfinite(value):
+                raise InputError(f"{option} {value:g}: must be a finite number of DAC volts")
         if abs(args.offset) + abs(args.amplitude) > full:
             raise InputError(f"--amplitude {args.amplitude:g} with --offset {args.offset:g}: "
                              f"the DAC range is +-{full:g} V")
-        n = int(round(args.periods / args.freq / dt))
+        n = sample_count(args.periods, args.freq, dt, limit=MAX_SAMPLES)
         if n < 1:
             raise InputError(f"--periods {args.periods:g}: shorter than one "
                              f"{dt:g} s sample at {args.freq:g} Hz")

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 
 from ..config.schema import ActuatorConfig
-from ..errors import InputError, check_frequency
+from ..errors import InputError, check_frequency, sample_count
 from ..plant import Actuator
 from ..metrics import percent_rms_error
 from ..plant.protocol import PreparedRig, prepare
@@ -159,7 +159,8 @@ class TrackingProblem:
 
 
 def sine_reference(freq: float, amplitude: float, periods: float, dt: float) -> np.ndarray:
-    n = int(round(periods / freq / dt))
+    """A sin(2 pi f t) at the samples 0, dt, ... of ``periods`` periods (n + 1 values)."""
+    n = sample_count(periods, freq, dt)
     return amplitude * np.sin(2 * np.pi * freq * dt * np.arange(n + 1))
 
 
