@@ -73,6 +73,15 @@ def test_wrong_type_is_named():
     ({"material": {"tau_s": float("inf")}}, "material.tau_s", "finite number"),
     ({"rig": {"noise": {"seed": -3}}}, "rig.noise.seed", "greater than or equal to 0"),
     ({"ocp": {"weights": {"Q_per_m2_s": 0.0}}}, "ocp.weights.Q_per_m2_s", "greater than 0"),
+    # IPOPT options with their own keys would be overwritten (max_iter by the
+    # Gauss-Newton limit) or fight them
+    ({"ocp": {"ipopt": {"options": {"max_iter": 1}}}}, "ocp.ipopt",
+     "options.max_iter: set ocp.ipopt.max_iter instead"),
+    # checks across sections name their keys themselves
+    ({"protocol": {"magnetization": {"amplitude_V": 50.0}}}, "protocol.magnetization.amplitude_V",
+     "50 V is beyond the DAC range +-10 V (rig.dac.range_V)"),
+    ({"protocol": {"magnetization": {"cycles": 1e300}}}, "protocol.magnetization",
+     "samples at rig.sample_rate_Hz; at most 1000000"),
 ])
 def test_non_physical_values_name_key_and_range(sections, where, allowed):
     msg = bad(**sections)
@@ -112,6 +121,17 @@ def test_extends_cycle_is_reported(tmp_path):
         load_config(tmp_path / "a.yaml")
 
 
+def test_a_missing_base_names_the_file_that_extends_it(tmp_path):
+    f = tmp_path / "mine.yaml"
+    f.write_text("extends: nope.yaml\n")
+    with pytest.raises(ConfigError, match=r"mine\.yaml: extends: nope\.yaml: no such config file"):
+        load_config(f)
+    (tmp_path / "sub").mkdir()
+    f.write_text("extends: sub\n")
+    with pytest.raises(ConfigError, match=r"mine\.yaml: extends: sub is a folder"):
+        load_config(f)
+
+
 def test_variant_helper_validates():
     assert variant(numerics={"substeps": 4}).numerics.substeps == 4
 
@@ -146,3 +166,24 @@ def test_extends_an_empty_file_is_reported(tmp_path):
     (tmp_path / "c.yaml").write_text("extends: empty.yaml\nname: x\n")
     with pytest.raises(ConfigError, match="not a mapping"):
         load_config(tmp_path / "c.yaml")
+
+
+@pytest.mark.parametrize("material, fragment", [
+    ({"chi_m": 1e300}, "kernel parameter eta * gamma is 0"),
+    ({"smoothing_width_A_per_m": 1e-300}, "out of floating-point range"),
+    ({"smoothing_width_A_per_m": 1e300}, "out of floating-point range"),
+])
+def test_kernel_parameters_out_of_floating_point_range_name_the_keys(material, fragment):
+    """Values each within their bounds whose kernel divides by zero or overflows."""
+    from hysteresis_ocp.plant import Actuator
+    with pytest.raises(ConfigError) as e:
+        Actuator(variant(material=material))
+    msg = str(e.value)
+    assert msg.startswith("material.chi_m, gamma_m_s2_per_kg, tau_s") and fragment in msg
+
+
+def test_densities_beyond_the_field_window_are_refused():
+    from hysteresis_ocp.plant import Actuator
+    with pytest.raises(ConfigError, match=r"^material\.grid\.field_window_A_per_m \[5000, 75000\]: "
+                       "no kernel of the grid switches in it"):
+        Actuator(variant(material={"coercive": {"median_A_per_m": 1e300}}))

@@ -178,6 +178,19 @@ def test_ipopt_options_override_the_linear_solver_settings():
     assert (mine["ipopt.mumps_pivot_order"], mine["ipopt.mumps_scaling"]) == (0, 77)
 
 
+@pytest.mark.parametrize("options, fragment", [
+    ({"acceptable_iter": 3, "acceptable_tol": "loose"}, "ocp.ipopt.options.acceptable_tol: IPOPT "
+     "refused the options (type mismatch)"),
+    ({"no_such_option": 1}, "ocp.ipopt.options.no_such_option: IPOPT refused the options"),
+])
+def test_an_option_ipopt_refuses_is_named(options, fragment):
+    from hysteresis_ocp.config import ConfigError
+    cfg = variant(**SMALL, ocp={"ipopt": {"options": options}})
+    with pytest.raises(ConfigError) as err:
+        MultipleShooting(tracking_problem(cfg, 1000, periods=0.5))
+    assert str(err.value).startswith(fragment)
+
+
 def test_a_stop_at_the_acceptable_level_is_not_reported_as_converged():
     """IPOPT's acceptable level (a looser tolerance after a few iterations) is not the
     config's tol: CasADi counts it as a success, the result must not."""

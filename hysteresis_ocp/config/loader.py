@@ -94,6 +94,8 @@ def format_validation_error(source: str, err: ValidationError) -> str:
         msg = str(e["ctx"]["error"])
     n = err.error_count()
     more = f" (+{n - 1} more)" if n > 1 else ""
+    if not loc and e.get("ctx", {}).get("error"):     # a whole-config check names its keys
+        return f"{source}: {msg}{more}"
     return f"{source}: {loc or '<top>'}: {msg}{more}"
 
 
@@ -129,13 +131,33 @@ def read_config_data(path: Path, _seen=()) -> dict:
     base = Path(base_name)
     base = base if base.is_absolute() else path.parent / base
     if not base.exists():
-        base = resolve_config_path(base_name)
+        try:
+            base = resolve_config_path(base_name)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: extends: {exc}") from None
+    if base.is_dir():
+        raise ConfigError(f"{path}: extends: {base_name} is a folder, not a config file")
     if base.resolve() in _seen:
         raise ConfigError(f"{path}: extends: {base_name} forms a cycle")
     base_data = read_config_data(base, (*_seen, path.resolve()))
     if not isinstance(base_data, dict):
         raise ConfigError(f"{path}: extends: {base_name} is not a mapping of sections")
     return deep_merge(base_data, data)
+
+
+def override_config(cfg: ActuatorConfig, items: list[str], option: str = "--set") -> ActuatorConfig:
+    """``cfg`` with ``KEY=VALUE`` items applied in order (KEY a dotted key path, VALUE
+    read as YAML: ``ocp.output=measurement``, ``ocp.weights.R_per_V2_s=1e-9``), each
+    validated as a config."""
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not (eq and key.strip()):
+            raise ConfigError(f"{option} {item}: expected KEY=VALUE, e.g. ocp.output=measurement")
+        source = f"{option} {item}"
+        cfg = validate_config(deep_merge(cfg.model_dump(), at_key_path(key.strip(),
+                                                                        parse_yaml(value, source))),
+                              source)
+    return cfg
 
 
 def at_key_path(path: str, value: Any) -> dict:

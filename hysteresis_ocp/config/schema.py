@@ -11,6 +11,8 @@ from typing import Annotated, Literal, Optional, Union
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Pos = Annotated[float, Field(gt=0)]
+# the protocol is simulated before every run (the paper's half cycle: 5000 samples)
+MAX_PROTOCOL_SAMPLES = 1_000_000
 NonNeg = Annotated[float, Field(ge=0)]
 
 
@@ -238,6 +240,15 @@ class Ipopt(Section):
     options: dict[str, Union[int, float, str]] = Field(
         default_factory=dict, description="further IPOPT options, passed as they are")
 
+    @model_validator(mode="after")
+    def _no_shadowed_options(self):
+        # these have their own keys; in `options` they would be overwritten or fight them
+        own = sorted(set(self.options) & {"max_iter", "tol", "print_level", "mu_strategy"})
+        if own:
+            raise ValueError(f"options.{own[0]}: set ocp.ipopt.{own[0]} instead (it has its "
+                             "own key)")
+        return self
+
 
 class OCP(Section):
     """The offline optimal tracking problem (Section 4.2)."""
@@ -316,3 +327,18 @@ class ActuatorConfig(Section):
     initial_state: Literal["virgin", "positive", "negative"] = Field(
         "virgin", description="moment fractions before the protocol: virgin (1/2) or "
         "saturated, each then settled in the bias field")
+
+    @model_validator(mode="after")
+    def _protocol_within_the_rig(self):
+        m = self.protocol.magnetization
+        if m is None:
+            return self
+        full = self.rig.dac.range_V
+        if not abs(m.amplitude_V) <= full:
+            raise ValueError(f"protocol.magnetization.amplitude_V: {m.amplitude_V:g} V is "
+                             f"beyond the DAC range +-{full:g} V (rig.dac.range_V)")
+        n = m.cycles / m.frequency_Hz * self.rig.sample_rate_Hz
+        if not n <= MAX_PROTOCOL_SAMPLES:
+            raise ValueError(f"protocol.magnetization: cycles / frequency_Hz is {n:.3g} samples "
+                             f"at rig.sample_rate_Hz; at most {MAX_PROTOCOL_SAMPLES}")
+        return self

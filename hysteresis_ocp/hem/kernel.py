@@ -59,6 +59,17 @@ class KernelParameters:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"kernel mode must be one of {MODES}, not {self.mode!r}")
+        # every scale the kernel's expressions divide by must be a positive number
+        try:
+            scales = {"eta": self.eta, "gamma": self.gamma, "tau": self.tau, "a": self.a,
+                      "rate prefactor": self.rate_prefactor, "thermal scale": self.thermal_scale}
+        except (ZeroDivisionError, OverflowError, ValueError):
+            scales = {"eta * gamma": self.eta * self.gamma}
+        for name, v in scales.items():
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"kernel parameter {name} is {v:g} (eta {self.eta:g}, gamma "
+                                 f"{self.gamma:g}, tau {self.tau:g}); each must be positive "
+                                 "and finite, and so their products and ratios")
 
     @property
     def a(self) -> float:

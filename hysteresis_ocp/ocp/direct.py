@@ -48,6 +48,19 @@ from .result import OCPResult
 MAX_NLP_SAMPLES = 2000
 
 
+def _refused_option(options: dict) -> str:
+    """".KEY" for the first of ``options`` that IPOPT refuses on its own (its message does
+    not say which), or "" if none does alone."""
+    x = ca.SX.sym("x")
+    for k, v in options.items():
+        try:
+            ca.nlpsol("probe", "ipopt", {"x": x, "f": x ** 2},
+                      {f"ipopt.{k}": v, "print_time": False, "ipopt.sb": "yes"})
+        except RuntimeError:
+            return f".{k}"
+    return ""
+
+
 class MultipleShooting:
     """Transcription of a :class:`TrackingProblem`; ``solve()`` returns an OCPResult."""
 
@@ -263,7 +276,8 @@ class MultipleShooting:
                                     self._logged(opts, self.hessian))
         except RuntimeError as exc:
             detail = str(exc).strip().splitlines()[-1]
-            raise ConfigError(f"ocp.ipopt.options: IPOPT refused the options ({detail})") from None
+            raise ConfigError(f"ocp.ipopt.options{_refused_option(ip.options)}: IPOPT "
+                              f"refused the options ({detail})") from None
         Y = ca.mtimes(C_full, S)
         self._unpack = ca.Function("unpack", [w], [U, S, V[1:1 + m, :] * FIELD_SCALE, Y])
 

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from ..codegen import Accumulator, compile_function
+from ..config.loader import ConfigError
 from ..config.schema import ActuatorConfig
 from . import chain
 from .coil import CoilModel
@@ -128,6 +129,11 @@ class Actuator:
             return hem, x
         margin = grid.window_margin_widths / hem.kernel.a
         small = hem.restrict(x, *grid.field_window_A_per_m, margin)
+        if small.n == 0:
+            lo, hi = grid.field_window_A_per_m
+            raise ConfigError(f"material.grid.field_window_A_per_m [{lo:g}, {hi:g}]: no kernel "
+                              "of the grid switches in it (the coercive and interaction "
+                              "densities lie beyond it)")
         return small, x[small.kept]
 
     def initial_state(self) -> np.ndarray:
