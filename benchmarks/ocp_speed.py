@@ -22,8 +22,8 @@ import sys
 import tempfile
 import time
 
-from hysteresis_ocp.config import load_config, validate_config
-from hysteresis_ocp.config.loader import at_key_path, deep_merge, parse_yaml
+from hysteresis_ocp.config import load_config
+from hysteresis_ocp.config.loader import override_config
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.ocp.windows import solve_in_windows, solve_tracking
 
@@ -51,10 +51,7 @@ def main():
     args = a.parse_args()
     parts = set(args.parts.split(","))
     cfg = load_config(args.config)
-    for item in args.set:
-        key, _, value = item.partition("=")
-        override = at_key_path(key, parse_yaml(value, f"--set {item}"))
-        cfg = validate_config(deep_merge(cfg.model_dump(), override), f"--set {item}")
+    cfg = override_config(cfg, args.set)
     cases = PAPER if args.freqs is None else [
         c for c in PAPER if c[0] in {float(f) for f in args.freqs.split(",")}]
     head = (f"{'case':>22s} {'N':>6s} {'vars':>7s} {'build s':>7s} {'solve s':>8s} {'iter':>5s} "

@@ -3,14 +3,16 @@ sine (direct multiple shooting with IPOPT; optional continuation in the kernel s
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import logging
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from ..config import load_config, validate_config
-from ..config.loader import deep_merge
+from ..config.loader import deep_merge, override_config
 from ..errors import InputError, check_frequency
 from .. import io
 from ..experiment import plots
@@ -18,6 +20,7 @@ from ..ocp.continuation import solve_with_continuation
 from ..ocp.indirect import Indirect
 from ..ocp.problem import tracking_problem
 from ..ocp.progress import LOG
+from ..plant.protocol import magnetization_voltage
 from .common import add_output_options
 
 HELP = """Optimal open-loop tracking (paper Section 4.2, eqs. 27-28) on the design config:
@@ -25,7 +28,8 @@ the DAC voltage, held over each 10 kHz sample, that makes the predicted displace
 track A sin(2 pi f t) after the magnetization protocol, within the DAC range, the
 current bound and the coil's rms rating. The drive starts ocp.reference.lead_in_s before
 the reference (rows with t < 0, reference empty). Writes control.csv (t, DAC voltage,
-current, field, predicted displacement, reference), summary.json (config, solver status,
+current, field, predicted displacement, reference), playback.csv (what a real-time board
+plays: the magnetization protocol, then the drive, from t = 0), summary.json (config, solver status,
 iterations, cost, times, percent RMS error by eq. 35 with the square root), control.mat
 and solve.png. Exits with 1 if IPOPT does not converge, or if the predicted error is
 above ocp.acceptable_error_percent (summary.json says so)."""
@@ -57,8 +61,30 @@ def add_parser(sub) -> None:
                         "samples each (ocp.window_samples, >= 10; overlap "
                         "ocp.window_overlap_samples): time linear in the horizon, close to "
                         "but not the full-horizon optimum (docs/ocp.md); voltage input only")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change a key of the config (repeatable; VALUE read as YAML), e.g. "
+                        "--set ocp.output=measurement --set ocp.weights.R_per_V2_s=1e-9")
     add_output_options(p)
     p.set_defaults(run=run)
+
+
+def default_folder(args) -> str:
+    """results/solve-<freq>Hz, with what this solve changes of the defaults appended
+    (the config, periods, amplitude, route, method, window, --set), so that solves of one
+    frequency do not collide."""
+    parts = [f"solve-{args.freq:g}Hz"]
+    if args.config is not None:
+        parts.append(Path(args.config).stem)
+    if args.periods is not None:
+        parts.append(f"{args.periods:g}p")
+    if args.amplitude is not None:
+        parts.append(f"{args.amplitude:g}um")
+    parts += [v for v in (args.input, "indirect" if args.method == "indirect" else None) if v]
+    if args.window is not None:
+        parts.append(f"w{args.window}")
+    if args.set:
+        parts.append("set-" + hashlib.sha256("\n".join(args.set).encode()).hexdigest()[:6])
+    return "results/" + "-".join(parts)
 
 
 @contextlib.contextmanager
@@ -99,7 +125,7 @@ def ipopt_progress(quiet: bool):
 
 def run(args) -> int:
     t_start = time.perf_counter()
-    cfg = load_config(args.config)
+    cfg = override_config(load_config(args.config), args.set)
     if args.window is not None:
         cfg = validate_config(deep_merge(cfg.model_dump(), {"ocp": {"window_samples": args.window}}),
                               f"--window {args.window}")
@@ -116,7 +142,7 @@ def run(args) -> int:
         raise InputError(f"--amplitude {args.amplitude:g}: must be > 0 (micrometres)")
     if args.periods is not None and not args.periods > 0:
         raise InputError(f"--periods {args.periods:g}: must be > 0")
-    folder = io.ResultFolder(args.out or f"results/solve-{args.freq:g}Hz", args.force)
+    folder = io.ResultFolder(args.out or default_folder(args), args.force)
     amplitude = None if args.amplitude is None else args.amplitude * 1e-6
 
     say = print           # replaced by ipopt_progress's writer while the IPOPT bar may show
@@ -156,9 +182,17 @@ def run(args) -> int:
         if r.y_replay is not None:
             columns["y_replay_m"] = r.y_replay
         io.write_csv(d / "control.csv", columns)
+        # for a real-time board: the whole sequence it plays, the magnetization protocol
+        # and then the drive, one DAC value per sample from t = 0, nothing missing
+        dt = 1 / cfg.rig.sample_rate_Hz
+        u_mag = magnetization_voltage(cfg.protocol, dt)
+        play = np.concatenate([u_mag, r.u])
+        io.write_csv(d / "playback.csv", {"t_s": dt * np.arange(play.size), "V_dac_V": play,
+                                          "drive": np.arange(play.size) >= u_mag.size})
         io.write_mat(d / "control.mat", {"t_s": r.t, "V_dac_V": r.u, "i_A": r.i,
                                        "H_A_per_m": r.H, "y_pred_m": r.y,
-                                       "r_m": r.reference, "Ts_s": 1 / cfg.rig.sample_rate_Hz})
+                                       "r_m": r.reference, "Ts_s": dt,
+                                       "V_playback_V": play, "n_protocol": u_mag.size})
         io.write_json(d / "summary.json", {
             "success": r.usable, "ipopt_success": None if indirect else r.success,
             "solver_success": r.success, "status": r.status,
@@ -197,14 +231,14 @@ def run(args) -> int:
                  "error of the voltage (32) replayed on the design model")
         why = ("the reference is beyond what the actuator does within its bounds (stroke, "
                "current, DAC range)" if r.y_replay is None else
-               "the field path is met, but (32) ignores the amplifier's lag; --input voltage "
-               "optimizes the voltage itself")
+               "the field path is met, but (32) ignores the amplifier's lag; the direct method "
+               "with --input voltage optimizes the voltage itself")
         print(f"hocp solve: {solver} converged, but the {which} {r.delivered_percent_rms_error:.3g} % "
               f"is above ocp.acceptable_error_percent {cfg.ocp.acceptable_error_percent:g} %: "
               f"{why}; results in {folder.path} are marked failed", file=sys.stderr)
         return 1
     if not args.quiet:
-        print(f"wrote {folder.path}/: control.csv, control.mat, summary.json, solve.png "
+        print(f"wrote {folder.path}/: control.csv, playback.csv, control.mat, summary.json, solve.png "
               f"(predicted error {r.delivered_percent_rms_error:.3g} %, {r.iterations} iterations, "
               f"{time.perf_counter() - t_start:.1f} s)")
     return 0
