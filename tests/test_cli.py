@@ -265,3 +265,28 @@ def test_negative_numbers_in_exponent_form_are_values():
     assert args.offset == -1e-3
     args = build_parser().parse_args(["simulate", "--freq", "500", "--offset", "-.5E+1"])
     assert args.offset == -5.0
+
+
+def test_solve_default_folders_name_what_differs_from_the_defaults():
+    from hysteresis_ocp.cli.main import build_parser
+    from hysteresis_ocp.cli.solve import default_folder
+    folder = lambda *a: default_folder(build_parser().parse_args(["solve", "--freq", "1000", *a]))  # noqa: E731
+    assert folder() == "results/solve-1000Hz"
+    assert folder("--periods", "10") == "results/solve-1000Hz-10p"
+    assert folder("--input", "field", "--amplitude", "20") == "results/solve-1000Hz-20um-field"
+    assert folder("--config", "configs/oty77-rod.yaml").endswith("solve-1000Hz-oty77-rod")
+    one, two = folder("--set", "ocp.output=measurement"), folder("--set", "ocp.output=displacement")
+    assert one.startswith("results/solve-1000Hz-set-") and one != two
+
+
+def test_set_overrides_a_key_and_bad_items_are_named():
+    from hysteresis_ocp.config import ConfigError, load_config
+    from hysteresis_ocp.config.loader import override_config
+    cfg = override_config(load_config("oty77.yaml"), ["ocp.output=measurement",
+                                                      "ocp.weights.R_per_V2_s=1e-9"])
+    assert cfg.ocp.output == "measurement" and cfg.ocp.weights.R_per_V2_s == 1e-9
+    for item, fragment in (("ocp.output", "expected KEY=VALUE"),
+                           ("ocp.outptu=measurement", "--set ocp.outptu=measurement: ocp.outptu: unknown key"),
+                           ("ocp.weights.R_per_V2_s=-1", "greater than or equal to 0")):
+        with pytest.raises(ConfigError, match=fragment):
+            override_config(cfg, [item])
