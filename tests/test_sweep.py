@@ -84,6 +84,18 @@ def test_tables_of_a_stopped_sweep_list_the_cases_not_run(tmp_path):
         else:
             assert (row["status"], row["reason"], row["percent_rms_error"]) == ("failed", "not run", "nan")
     assert "failed: not run" in (tmp_path / "again.md").read_text()
+    # a record edited into something hocp run did not write counts as not run
+    unit = next(u for u in exp.units if u["id"] == "500Hz")
+    good = json.loads((out / "runs/500Hz/unit.json").read_text())
+    assert tables.read_record(out / "runs/500Hz", unit) == good
+    (tmp_path / "edited").mkdir()
+    for edit in (lambda r: r["ocp"].__setitem__("build_s", "slow"), lambda r: r.pop("runs"),
+                 lambda r: r.__setitem__("periods", 2.0), lambda r: r.__setitem__("status", "ok"),
+                 lambda r: r["runs"]["pi"].__setitem__("percent_rms_error", "x")):
+        rec = json.loads(json.dumps(good))
+        edit(rec)
+        (tmp_path / "edited/unit.json").write_text(json.dumps(rec))
+        assert tables.read_record(tmp_path / "edited", unit) is None
 
 
 def test_a_failing_case_is_recorded_and_the_others_finish(tmp_path):

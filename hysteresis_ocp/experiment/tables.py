@@ -96,6 +96,14 @@ def read_record(unit_folder: Path, unit: dict) -> dict | None:
             [_number(run.get(k)) for k in ("percent_rms_error", "percent_rms_error_true")]
         except (TypeError, ValueError):
             return None
+    ocp = rec.get("ocp")
+    if ocp is not None:                # the solve's row of the tables
+        try:
+            [float(ocp[k]) for k in ("iterations", "build_s", "solve_s")]
+            _number(ocp.get("percent_rms_error_predicted"))
+            str(ocp["status"])
+        except (TypeError, ValueError, KeyError):
+            return None
     return rec
 
 
