@@ -170,10 +170,14 @@ def numeric_rows(rows: list[list[str]], header: list[str], path: str | Path) -> 
 
 
 def read_table(path: str | Path) -> dict[str, np.ndarray]:
-    """A CSV that hocp wrote (header row, numbers, NaN allowed) as named columns."""
+    """A CSV of numbers under a header row (NaN or an empty cell allowed), as named
+    columns; a malformed one is an InputError naming the file, row and column."""
     rows = read_csv_rows(path)
-    data = np.array([[float(v) for v in r] for r in rows[1:] if r], float).reshape(-1, len(rows[0]))
-    return {name: data[:, j] for j, name in enumerate(rows[0])}
+    if not rows:
+        raise InputError(f"{path}: empty file")
+    header = csv_header(rows, path)
+    data = numeric_rows(rows, header, path)
+    return {name: data[:, j] for j, name in enumerate(header)}
 
 
 def write_json(path: Path, obj) -> None:

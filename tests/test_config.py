@@ -169,7 +169,7 @@ def test_extends_an_empty_file_is_reported(tmp_path):
 
 
 @pytest.mark.parametrize("material, fragment", [
-    ({"chi_m": 1e300}, "kernel parameter eta * gamma is 0"),
+    ({"chi_m": 1e300}, "kernel parameter rate prefactor is 0"),
     ({"smoothing_width_A_per_m": 1e-300}, "out of floating-point range"),
     ({"smoothing_width_A_per_m": 1e300}, "out of floating-point range"),
 ])

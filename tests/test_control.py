@@ -313,6 +313,23 @@ def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_pat
     assert_clean_error(track(far), str(far), "50 V at row 4, beyond the DAC range")
     hole = edited("hole.csv", lambda r: r[2].__setitem__(col["y_pred_m"], "nan"))
     assert_clean_error(track(hole, "hybrid"), str(hole), "'y_pred_m' is not a number at row 3")
+    assert_clean_error(hocp("track", "--freq", "500", "--amplitude", "10", "--controller",
+                            "open-loop", "--periods", "nan", "--feedforward", str(short),
+                            "--plant", str(quick_plant), "--out", str(tmp_path / "o")),
+                       "--periods nan", "> 0 and finite")
+    # empty cells (as pandas writes NaN) are read as NaN, like hocp's own "nan"
+    blank = edited("blank.csv", lambda r: [row.__setitem__(col["r_m"], "") for row in r[1:6]])
+    assert track(blank, out="blank").returncode == 0
+    assert json.loads((tmp_path / "blank/summary.json").read_text())["percent_rms_error_true"] \
+        == s["percent_rms_error_true"]
+    # a playback file is for a real-time board: it starts with the protocol (this config
+    # has none, so three rows of one are put before the drive)
+    drive = list(csv.reader(open(sol / "playback.csv")))
+    play = tmp_path / "copy" / "playback.csv"
+    play.write_text("t_s,V_dac_V,drive\n" + "".join(
+        f"{k * 1e-4:.4f},{0.0 if k < 3 else float(drive[k - 2][1])},{int(k >= 3)}\n"
+        for k in range(len(drive) + 2)))
+    assert_clean_error(track(play), str(play), "a playback file", "control.csv")
     failed = edited("control.csv", summary={"success": False, "status": "Maximum_Iterations_Exceeded"})
     assert_clean_error(track(failed, "hybrid"), str(failed), "did not succeed",
                        "Maximum_Iterations_Exceeded")

@@ -548,3 +548,10 @@ def test_hem_quadrature_minor_loop_8x8_is_too_coarse(convergence):
 def test_hem_quadrature_minor_loop_is_limited_by_the_interaction_grid(convergence):
     assert convergence["minor"][(8, 32)] <= 0.03  # measured 2.3 %
     assert convergence["major"][(8, 32)] <= 0.005
+
+
+@pytest.mark.parametrize("kw, name", [({"tau": 0.0}, "tau is 0"), ({"gamma": -1.0}, "gamma is -1"),
+                                      ({"eta": float("inf")}, "eta is inf")])
+def test_kernel_parameters_that_would_divide_by_zero_are_refused(kw, name):
+    with pytest.raises(ValueError, match=f"kernel parameter {name}"):
+        KernelParameters(**{"eta": 0.3, "M_R": 1.0, "gamma": 1.0, "tau": 1.0, **kw})

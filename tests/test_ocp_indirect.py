@@ -111,7 +111,7 @@ def test_solve_indirect_writes_the_direct_outputs_and_history(tmp_path, quick_co
                 "--amplitude", "10", "--method", "indirect", "--out", str(out), "--quiet")
     summary = json.loads((out / "summary.json").read_text())
     assert {p.name for p in out.iterdir()} == {".hocp-results", "control.csv", "control.mat",
-                                                "summary.json", "solve.png"}
+                                                "summary.json", "solve.png", "playback.csv"}
     assert summary["method"].startswith("indirect") and summary["input"] == "field"
     hist = summary["iteration_history"]
     assert len(hist) == summary["iterations"] + 1 and hist[-1]["cost"] == pytest.approx(summary["cost"])

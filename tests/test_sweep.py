@@ -62,6 +62,11 @@ def test_interrupted_sweep_resumes_and_same_seed_gives_same_numbers(tmp_path):
     assert table(other) == first
 
 
+def first_unit(exp, uid):
+    u = next(u for u in exp.units if u["id"] == uid)
+    return {k: u[k] for k in ("id", "frequency_Hz", "periods", "amplitude_m", "values")}
+
+
 def test_tables_of_a_stopped_sweep_list_the_cases_not_run(tmp_path):
     """What `hocp run` writes after an interrupt: the cases without a record are "not
     run" rows, and the finished ones keep their numbers."""
@@ -84,6 +89,11 @@ def test_tables_of_a_stopped_sweep_list_the_cases_not_run(tmp_path):
         else:
             assert (row["status"], row["reason"], row["percent_rms_error"]) == ("failed", "not run", "nan")
     assert "failed: not run" in (tmp_path / "again.md").read_text()
+    # a record its worker returned but could not write is reported with its reason
+    lost = {"1000Hz": {**first_unit(exp, "1000Hz"), "status": "failed", "runs": {},
+                       "reason": "cannot write runs/1000Hz: Read-only file system"}}
+    rec = tables.load_records(out / "runs", exp.units, lost)
+    assert rec[1]["reason"].startswith("cannot write") and rec[0]["status"] == "done"
     # a record edited into something hocp run did not write counts as not run
     unit = next(u for u in exp.units if u["id"] == "500Hz")
     good = json.loads((out / "runs/500Hz/unit.json").read_text())
@@ -91,7 +101,10 @@ def test_tables_of_a_stopped_sweep_list_the_cases_not_run(tmp_path):
     (tmp_path / "edited").mkdir()
     for edit in (lambda r: r["ocp"].__setitem__("build_s", "slow"), lambda r: r.pop("runs"),
                  lambda r: r.__setitem__("periods", 2.0), lambda r: r.__setitem__("status", "ok"),
-                 lambda r: r["runs"]["pi"].__setitem__("percent_rms_error", "x")):
+                 lambda r: r["runs"]["pi"].__setitem__("percent_rms_error", "x"),
+                 lambda r: r["ocp"].__setitem__("build_s", "1.5"),
+                 lambda r: r.__setitem__("ocp", None),
+                 lambda r: r["runs"]["pi"].__setitem__("reason", 3)):
         rec = json.loads(json.dumps(good))
         edit(rec)
         (tmp_path / "edited/unit.json").write_text(json.dumps(rec))

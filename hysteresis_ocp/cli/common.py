@@ -40,6 +40,11 @@ def read_dac_csv(path, plant) -> np.ndarray:
     """The V_dac_V column of a voltage file at the plant's sample rate, refused where it
     leaves the DAC range (the rig would clip it without a word)."""
     u = io.read_signal_csv(path, "V_dac_V", 1.0 / plant.rig.sample_rate_Hz)
+    drive = io.read_table(path).get("drive")
+    if drive is not None and np.any(drive == 0):
+        raise InputError(f"{path}: a playback file (hocp solve's protocol, then drive, for a "
+                         "real-time board); here the protocol is run by hocp itself: use the "
+                         "control.csv beside it")
     full = plant.rig.dac.range_V
     if np.max(np.abs(u)) > full:
         k = int(np.argmax(np.abs(u)))

@@ -44,7 +44,8 @@ def _gains(args, design) -> PIGains:
     kp = pi.K_P_V_per_ppm if args.kp is None else args.kp
     ti = pi.integral_time_s if args.integral_time is None else args.integral_time
     if not (kp > 0 and math.isfinite(kp)):
-        hint = " (without feedback: --controller open-loop)" if getattr(args, "command", None) == "track" else ""
+        track = getattr(args, "command", None) == "track"
+        hint = " (without feedback: --controller open-loop)" if track else ""
         raise InputError(f"--kp {kp:g}: must be > 0 and finite{hint}")
     check_positive(ti, "--integral-time")
     return PIGains.from_ppm(kp, ti, design.geometry.length_m)
@@ -223,6 +224,8 @@ def run_track(args) -> int:
         table = io.read_table(ff)
         t = (table["t_s"][0] if "t_s" in table else 0.0) + dt * np.arange(n + 1)
         n_lead = int(np.sum(t < -1e-12))
+        if args.periods is not None:
+            check_positive(args.periods, "--periods")
         if args.periods is not None and round(args.periods / args.freq / dt) != n - n_lead:
             raise InputError(f"--periods {args.periods:g}: {round(args.periods / args.freq / dt)} "
                              f"samples, but --feedforward has {n - n_lead} after its lead-in")

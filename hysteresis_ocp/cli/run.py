@@ -73,6 +73,7 @@ def run(args) -> int:
     groups.sort(key=lambda g: -g[0]["periods"] / g[0]["frequency_Hz"])
     spec_data = exp.spec.model_dump()
     interrupted = False
+    returned: dict[str, dict] = {}
     if todo:
         workers = min(jobs, len(groups))
         limit_blas_threads()
@@ -85,6 +86,7 @@ def run(args) -> int:
                        for g in groups]
             for f in as_completed(futures):
                 for rec in f.result():
+                    returned[rec["id"]] = rec
                     if rec["status"] != "done":
                         bar.write(f"  {rec['id']}: FAILED ({rec['reason']})")
                     bar.update()
@@ -97,7 +99,7 @@ def run(args) -> int:
         finally:
             bar.close()
             pool.shutdown(wait=True, cancel_futures=True)
-    records = tables.load_records(runs, exp.units)
+    records = tables.load_records(runs, exp.units, returned)
     table = tables.rows(records, exp.spec)
     tables.write_tables(folder, exp.spec.name, table, exp.spec, records)
     figs = tables.figures(folder, runs, records, exp.spec)

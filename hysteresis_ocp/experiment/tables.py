@@ -89,27 +89,33 @@ def read_record(unit_folder: Path, unit: dict) -> dict | None:
             or any(rec.get(k) != io.as_written(unit[k]) for k in fields)
             or not isinstance(rec.get("runs"), dict)):
         return None
+    def number(v, optional=True):
+        return (v is None and optional) or (isinstance(v, (int, float)) and not isinstance(v, bool))
+
     for run in rec["runs"].values():
-        if not isinstance(run, dict) or run.get("status") not in ("done", "failed"):
+        if (not isinstance(run, dict) or run.get("status") not in ("done", "failed")
+                or not isinstance(run.get("reason", ""), str)
+                or not all(number(run.get(k)) for k in ("percent_rms_error",
+                                                        "percent_rms_error_true"))):
             return None
-        try:
-            [_number(run.get(k)) for k in ("percent_rms_error", "percent_rms_error_true")]
-        except (TypeError, ValueError):
-            return None
-    ocp = rec.get("ocp")
-    if ocp is not None:                # the solve's row of the tables
-        try:
-            [float(ocp[k]) for k in ("iterations", "build_s", "solve_s")]
-            _number(ocp.get("percent_rms_error_predicted"))
-            str(ocp["status"])
-        except (TypeError, ValueError, KeyError):
+    if not isinstance(rec.get("reason", ""), str):
+        return None
+    if "ocp" in rec:                   # the solve's row of the tables
+        ocp = rec["ocp"]
+        if (not isinstance(ocp, dict) or not isinstance(ocp.get("status"), str)
+                or not all(number(ocp.get(k), False) for k in ("iterations", "build_s", "solve_s"))
+                or not number(ocp.get("percent_rms_error_predicted"))
+                or not isinstance(ocp.get("solved_in", rec["id"]), str)):
             return None
     return rec
 
 
-def load_records(runs: Path, units: list[dict]) -> list[dict]:
-    """Every case's record, in order; a case without a valid one is a failed "not run"."""
-    return [read_record(runs / u["id"], u)
+def load_records(runs: Path, units: list[dict], returned: dict | None = None) -> list[dict]:
+    """Every case's record, in order: the one on disk, else the one its worker returned
+    (``returned``, by id: a case whose folder could not be written), else a failed
+    "not run"."""
+    returned = returned or {}
+    return [read_record(runs / u["id"], u) or returned.get(u["id"])
             or {**{k: u[k] for k in ("id", "frequency_Hz", "periods", "amplitude_m", "values")},
                 "status": "failed", "reason": "not run", "runs": {}}
             for u in units]

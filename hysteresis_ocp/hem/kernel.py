@@ -60,16 +60,15 @@ class KernelParameters:
         if self.mode not in MODES:
             raise ValueError(f"kernel mode must be one of {MODES}, not {self.mode!r}")
         # every scale the kernel's expressions divide by must be a positive number
-        try:
-            scales = {"eta": self.eta, "gamma": self.gamma, "tau": self.tau, "a": self.a,
-                      "rate prefactor": self.rate_prefactor, "thermal scale": self.thermal_scale}
-        except (ZeroDivisionError, OverflowError, ValueError):
-            scales = {"eta * gamma": self.eta * self.gamma}
-        for name, v in scales.items():
+        for name in ("eta", "gamma", "tau", "a", "rate_prefactor", "thermal_scale"):
+            try:
+                v = getattr(self, name)
+            except (ZeroDivisionError, OverflowError, ValueError):
+                v = float("nan")
             if not (v > 0 and math.isfinite(v)):
-                raise ValueError(f"kernel parameter {name} is {v:g} (eta {self.eta:g}, gamma "
-                                 f"{self.gamma:g}, tau {self.tau:g}); each must be positive "
-                                 "and finite, and so their products and ratios")
+                raise ValueError(f"kernel parameter {name.replace('_', ' ')} is {v:g} (eta "
+                                 f"{self.eta:g}, gamma {self.gamma:g}, tau {self.tau:g}); each "
+                                 "must be positive and finite, and so their products and ratios")
 
     @property
     def a(self) -> float:
