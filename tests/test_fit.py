@@ -160,7 +160,7 @@ def good_rows(n=40, dt=1e-4):
      "not uniformly spaced"),
     (["t_s", "i_A", "y_m"], good_rows(dt=2e-4), "sampled at 5000 Hz"),
     (["t_s", "i_A", "y_m"], [r if k != 5 else [r[0], np.nan, r[2]] for k, r in enumerate(good_rows())],
-     "column 'i_A' has NaN"),
+     "column 'i_A' has NaN or infinite values (first at row 7,"),
     (["t_s", "i_A", "y_m"], good_rows(10), "10 samples; a recording needs at least 20"),
     (["t_s", "i_A", "y_m"], [[t, i, 2e-6] for t, i, _ in good_rows()], "column 'y_m' is constant"),
     (["t_s", "i_A", "y_m"], [r if k != 3 else [r[0], "0.1x", r[2]] for k, r in enumerate(good_rows())],

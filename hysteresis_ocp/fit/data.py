@@ -86,7 +86,7 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
         bad = np.flatnonzero(~np.isfinite(check))
         if bad.size:
             raise InputError(f"{path}: column '{name}' has NaN or infinite values "
-                             f"(first at data row {bad[0] + 1})")
+                             f"(first at row {bad[0] + 2}, the header being row 1)")
         return v
 
     t = column("t_s")
@@ -98,7 +98,7 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
                              f"samples at {sample_rate_Hz:g} Hz (rig.sample_rate_Hz)")
         k = int(np.argmax(np.abs(steps - dt)))
         raise InputError(f"{path}: t_s is not uniformly spaced at {dt:g} s (step {steps[k]:g} s "
-                         f"after data row {k + 1})")
+                         f"after row {k + 2})")
     V_dac = V_amp = None
     if "V_dac_V" in header:
         V_dac = column("V_dac_V", allow_last_nan=True)[:-1]
