@@ -259,6 +259,19 @@ def test_track_and_pi_design_write_their_files(quick_plant, tmp_path):
         assert (out / name).stat().st_size > 0
 
 
+def test_track_of_your_own_actuator_runs_on_it_with_its_reference(quick_plant, tmp_path):
+    """A config of one's own is its own rig (only the packaged actuator has a mismatched
+    one), and the reference defaults to its ocp.reference, as hocp solve's does."""
+    mine = tmp_path / "mine.yaml"
+    mine.write_text(f"extends: {quick_plant}\nname: mine\n"
+                    "ocp: {reference: {amplitude_m: 10.0e-6, periods: 2}}\n")
+    p = hocp("track", "--freq", "500", "--config", str(mine), "--out", str(tmp_path / "t"))
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "t/summary.json").read_text())
+    assert s["plant"] == "mine" and "pi on mine" in p.stdout
+    assert s["amplitude_m"] == pytest.approx(10e-6) and s["samples"] == 40
+
+
 def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_path):
     """hocp solve's control.csv starts 0.5 ms before the reference; hocp track must start
     the reference at its t = 0 (5 samples off would be a 90-degree phase error at 500 Hz)."""

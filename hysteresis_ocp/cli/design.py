@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import load_config
+from ..config.loader import packaged_config_dir, resolve_config_path
 from ..control import ClosedLoop, PIGains
 from ..control import design as D
 from ..control.pi import pi_frequency_response
@@ -26,9 +27,20 @@ def _config_options(p) -> None:
     p.add_argument("--config", metavar="PATH", default=None,
                    help="design config (YAML): its control.pi gains are 'the paper's'; "
                         "default: the packaged oty77.yaml")
-    p.add_argument("--plant", metavar="PATH", default=DEFAULT_PLANT,
+    p.add_argument("--plant", metavar="PATH", default=None,
                    help=f"config of the rig the controller runs on; default: {DEFAULT_PLANT} "
-                        "(the mismatched rig, not the design model)")
+                        "(the mismatched virtual rig of the packaged actuator) for the "
+                        "packaged configs, and the --config actuator itself for your own")
+
+
+def _design_and_plant(args):
+    """The design config and the rig: a user's own actuator (--config) is its own rig
+    unless --plant names another; only the packaged actuator has a mismatched rig."""
+    design = load_config(args.config)
+    path = resolve_config_path(args.config)
+    packaged = path.resolve().parent == packaged_config_dir().resolve()
+    plant = args.plant or (DEFAULT_PLANT if packaged else args.config)
+    return design, load_config(plant)
 
 
 def _gain_options(p) -> None:
@@ -77,8 +89,7 @@ def add_design_parser(sub) -> None:
 
 
 def run_design(args) -> int:
-    design = load_config(args.config)
-    plant = load_config(args.plant)
+    design, plant = _design_and_plant(args)
     gains = {"paper": _gains(args, design)}
     if not (args.gain_margin > 1 and math.isfinite(args.gain_margin)):
         raise InputError(f"--gain-margin {args.gain_margin:g}: must be > 1 and finite")
@@ -172,11 +183,12 @@ def add_track_parser(sub) -> None:
                        description=TRACK_HELP)
     _config_options(p)
     p.add_argument("--freq", type=float, required=True, metavar="HZ", help="reference frequency, Hz")
-    p.add_argument("--amplitude", type=float, default=30.0, metavar="UM",
-                   help="reference amplitude, um (default 30, the paper's)")
+    p.add_argument("--amplitude", type=float, default=None, metavar="UM",
+                   help="reference amplitude, um (default: the design config's "
+                        "ocp.reference, 30 in the packaged one)")
     p.add_argument("--periods", type=float, default=None,
-                   help="horizon in reference periods (default 4.25; with --feedforward "
-                        "its length)")
+                   help="horizon in reference periods (default: the design config's "
+                        "ocp.reference, 4.25; with --feedforward its length)")
     p.add_argument("--controller", choices=("pi", "open-loop", "hybrid", "open_loop"), default="pi",
                    help="pi: feedback (26) alone; open-loop: the --feedforward voltage alone; "
                         "hybrid: feedforward plus PI perturbation feedback (33)-(34) "
@@ -202,8 +214,10 @@ def _refuse_failed_solve(path) -> None:
 
 
 def run_track(args) -> int:
-    design = load_config(args.config)
-    plant = load_config(args.plant)
+    design, plant = _design_and_plant(args)
+    ref = design.ocp.reference
+    amplitude_um = ref.amplitude_m * 1e6 if args.amplitude is None else args.amplitude
+    args.amplitude = amplitude_um
     dt = 1.0 / plant.rig.sample_rate_Hz
     check_frequency(args.freq, plant.rig.sample_rate_Hz)
     check_positive(args.amplitude, "--amplitude")
@@ -248,7 +262,7 @@ def run_track(args) -> int:
                                  "feeds back about it")
             r[:n_lead] = pred[:n_lead]
     else:
-        periods = 4.25 if args.periods is None else args.periods
+        periods = ref.periods if args.periods is None else args.periods
         check_positive(periods, "--periods")
         r = sine_reference(args.freq, args.amplitude * 1e-6, periods, dt)
         if r.size < 2:
@@ -275,7 +289,7 @@ def run_track(args) -> int:
         plots.tracking(out / "track.png", res, f"{plant.name}: {controller}, {args.freq:g} Hz",
                        start=lead)
     if not args.quiet:
-        print(f"wrote {folder.path}/: track.csv, summary.json, track.png (error "
-              f"{summary['percent_rms_error_measured']:.3g} % measured, "
+        print(f"wrote {folder.path}/: track.csv, summary.json, track.png ({controller} on "
+              f"{plant.name}: error {summary['percent_rms_error_measured']:.3g} % measured, "
               f"{summary['percent_rms_error_true']:.3g} % true)")
     return 0
