@@ -217,3 +217,16 @@ def test_ipopt_iterations_are_logged_for_progress_displays(caplog):
     last = records[-1].getMessage()
     assert "objective" in last and f"{r.cost / problem.cost_scale:.3g}" in last
     np.testing.assert_array_equal(r.u, quiet.u)
+
+
+def test_the_optimizer_keeps_the_fields_inside_the_models_field_window():
+    """The reduced HEM is exact only inside material.grid.field_window_A_per_m; with a
+    window narrower than the current bound's fields (10.2-69.8 kA/m here) the solve must
+    stay inside it, and the simulator, which refuses fields outside, replays its input."""
+    cfg = variant(**{**SMALL, "material": {"grid": {"n_coercive": 2, "n_interaction": 8,
+                                                    "field_window_A_per_m": [33e3, 47e3]}}})
+    problem = tracking_problem(cfg, 1000, amplitude=20e-6, periods=1)
+    r = MultipleShooting(problem).solve()
+    assert r.H.min() >= 33e3 and r.H.max() <= 47e3
+    assert r.H.max() > 46.8e3                        # the bound is active: it did matter
+    Actuator(cfg).simulate(r.u, problem.prepared.state)     # raises outside the window

@@ -46,6 +46,7 @@ from .result import OCPResult
 # 405 samples take 41 s and 7e6 doubles of factor (docs/ocp.md, "Speed"); 42 500 ran out
 # of memory. Longer horizons go in windows.
 MAX_NLP_SAMPLES = 2000
+WINDOW_INSET = 0.005     # of the field window's span: the optimizer's fields stay inside
 
 
 def _refused_option(options: dict) -> str:
@@ -124,8 +125,14 @@ class MultipleShooting:
         probe = run_drive(act, 0.5 * np.sin(w * act.dt * k), p.prepared)
         gain = _harmonic(probe["y"][1:], w, act.dt * (k + 1)) / 0.5
         amp = np.max(np.abs(r))
-        # within the current bound, so that the guess stays where the model is valid
-        u_amp = min(amp / abs(gain), 0.9 * p.current_peak * 0.5 / np.max(np.abs(probe["i"])))
+        # within the current bound and the field window, so that the guess stays where the
+        # model is valid (the field is linear in the current)
+        i_limit = p.current_peak
+        window = act.cfg.material.grid.field_window_A_per_m
+        if window is not None:
+            H0, per_A = float(act.coil.field(0.0)), float(act.coil.field(1.0) - act.coil.field(0.0))
+            i_limit = min(i_limit, min(H0 - window[0], window[1] - H0) / abs(per_A))
+        u_amp = min(amp / abs(gain), 0.9 * i_limit * 0.5 / np.max(np.abs(probe["i"])))
         phase = w * (act.dt * (k - p.lead_in) + p.t0_s) - np.angle(gain)
         u = np.clip(u_amp * np.sin(phase), -p.u_max, p.u_max)
         sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
@@ -245,9 +252,16 @@ class MultipleShooting:
                                    [p.current_rms ** 2] if extra else np.zeros(0)])
         lb, ub = -np.inf * np.ones((nv, N)), np.inf * np.ones((nv, N))
         lb[0], ub[0] = -p.u_max, p.u_max
-        # substep fields within the current bound too (where the reduced HEM is valid)
-        lb[1:1 + m] = float(act.coil.field(-p.current_peak)) / FIELD_SCALE
-        ub[1:1 + m] = float(act.coil.field(p.current_peak)) / FIELD_SCALE
+        # substep fields within the current bound too, and within the field window where
+        # the reduced HEM is valid (for the packaged actuator the current bound is inside
+        # it; another actuator's window may be the narrower one), kept WINDOW_INSET of its
+        # span inside, so that a replay with the DAC's quantization stays inside too
+        H_lo, H_hi = float(act.coil.field(-p.current_peak)), float(act.coil.field(p.current_peak))
+        window = act.cfg.material.grid.field_window_A_per_m
+        if window is not None:
+            inset = WINDOW_INSET * (window[1] - window[0])
+            H_lo, H_hi = max(H_lo, window[0] + inset), min(H_hi, window[1] - inset)
+        lb[1:1 + m], ub[1:1 + m] = H_lo / FIELD_SCALE, H_hi / FIELD_SCALE
         i_row = head + act.layout.i
         lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
         ub[i_row] = p.current_peak / self.s_scale[act.layout.i]
