@@ -26,7 +26,7 @@ import scipy.special as sc
 from scipy.integrate import IntegrationWarning, quad
 from scipy.linalg import expm
 
-from hysteresis_ocp.hem import HEM, KernelParameters, LogNormal, Normal
+from hysteresis_ocp.hem import HEM, KernelParameters, LogNormal, Normal, Tabulated
 from hysteresis_ocp.hem.kernel import (fraction_step, kernel_update, kernel_update_with_slope,
                                        local_magnetization, log_inverse_erfcx_args,
                                        switching_rates)
@@ -555,3 +555,13 @@ def test_hem_quadrature_minor_loop_is_limited_by_the_interaction_grid(convergenc
 def test_kernel_parameters_that_would_divide_by_zero_are_refused(kw, name):
     with pytest.raises(ValueError, match=f"kernel parameter {name}"):
         KernelParameters(**{"eta": 0.3, "M_R": 1.0, "gamma": 1.0, "tau": 1.0, **kw})
+
+
+def test_densities_that_are_not_densities_of_coercive_fields_are_refused():
+    with pytest.raises(ValueError, match="coercive fields must be > 0"):
+        HEM(DESIGN, Normal(mean=4e3, std=3e3), INTERACTION, 8, 8)   # nodes below 0
+    with pytest.raises(ValueError, match="strictly increasing"):
+        HEM(DESIGN, Tabulated((8e3, 1e3), (1.0, 1.0)), INTERACTION, 4, 8)
+    with pytest.raises(ValueError, match="values must be finite and >= 0"):
+        HEM(DESIGN, Tabulated((1e3, 8e3), (1.0, -1.0)), INTERACTION, 4, 8)
+    HEM(DESIGN, Tabulated((1e3, 8e3), (1.0, 0.5)), INTERACTION, 4, 8)   # a proper one builds

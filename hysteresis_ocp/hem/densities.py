@@ -65,6 +65,11 @@ class Tabulated:
 
     def rule(self, n: int):
         pts, vals = np.asarray(self.points, float), np.asarray(self.values, float)
+        if pts.size != vals.size or pts.size < 2 or np.any(np.diff(pts) <= 0):
+            raise ValueError("tabulated density: needs at least two strictly increasing "
+                             "points and as many values")
+        if np.any(vals < 0) or not np.all(np.isfinite(vals)):
+            raise ValueError("tabulated density: values must be finite and >= 0")
         nodes, w = gauss_legendre(n, pts[0], pts[-1])
         w = w * np.interp(nodes, pts, vals)
         if not w.sum() > 0:

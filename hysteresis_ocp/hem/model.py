@@ -45,6 +45,11 @@ class HEM:
         self.kernel = kernel
         hc, wc = coercive.rule(n_coercive)
         hi, wi = interaction.rule(n_interaction)
+        if not isinstance(hc, (ca.SX, ca.MX)) and np.min(np.asarray(hc, float)) <= 0:
+            # Hc = eta (M_R - M_I) > 0: a kernel with Hc <= 0 has no hysteresis to switch
+            raise ValueError(f"coercive density: quadrature nodes down to "
+                             f"{np.min(np.asarray(hc, float)):.4g} (field units); coercive "
+                             "fields must be > 0 (a lognormal, or a density on positive fields)")
         ones_i, ones_c = ca.DM.ones(n_interaction), ca.DM.ones(n_coercive)
         self.Hc = ca.kron(_column(hc), ones_i)
         self.HI = ca.kron(ones_c, _column(hi))

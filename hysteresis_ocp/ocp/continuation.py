@@ -40,8 +40,9 @@ def stage_configs(cfg: ActuatorConfig) -> list[tuple[float, ActuatorConfig]]:
     own = cfg.material.smoothing_width_A_per_m
     if own is None:
         raise ConfigError(f"{cfg.name}: material.smoothing_width_A_per_m: the optimizer "
-                          "needs a smoothed design kernel (> 0 A/m; the Table 1 kernel "
-                          "switches within 0.06 A/m)")
+                          "needs a smoothed design kernel (> 0 A/m; a sharp kernel such "
+                          "as Table 1's, which switches within 0.06 A/m, gives it no "
+                          "usable derivatives)")
     widths = [w for w in cfg.ocp.continuation_widths_A_per_m if w > own] + [own]
     margin = cfg.material.grid.window_margin_widths * widths[0]
     data = cfg.model_dump()
