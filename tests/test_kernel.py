@@ -565,3 +565,15 @@ def test_densities_that_are_not_densities_of_coercive_fields_are_refused():
     with pytest.raises(ValueError, match="values must be finite and >= 0"):
         HEM(DESIGN, Tabulated((1e3, 8e3), (1.0, -1.0)), INTERACTION, 4, 8)
     HEM(DESIGN, Tabulated((1e3, 8e3), (1.0, 0.5)), INTERACTION, 4, 8)   # a proper one builds
+
+
+def test_hem_simulate_continues_exactly_from_x_final():
+    """docs/hem.md: a history that starts with the last sample of the previous one,
+    from its x_final, continues it exactly; an x0 of the wrong size is named."""
+    hem = HEM(DESIGN, LogNormal(median=4e3, sigma=0.6), INTERACTION, 4, 8)
+    H = 40e3 + 14e3 * np.sin(np.linspace(0, 2 * np.pi, 41))
+    whole = hem.simulate(H, 1e-4)
+    second = hem.simulate(H[20:], 1e-4, x0=hem.simulate(H[:21], 1e-4).x_final)
+    np.testing.assert_array_equal(second.M, whole.M[20:])
+    with pytest.raises(ValueError, match="x0 has 3 fractions, this HEM 32 kernels"):
+        hem.simulate(H, 1e-4, x0=np.ones(3))

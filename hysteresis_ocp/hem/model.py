@@ -150,7 +150,10 @@ class HEM:
         each later sample advances the fractions over dt with the field at that sample.
         """
         H = np.asarray(H, float).ravel()
-        x0 = self.relaxed_state(H[0]) if x0 is None else np.asarray(x0, float)
+        x0 = self.relaxed_state(H[0]) if x0 is None else np.asarray(x0, float).ravel()
+        if x0.size != self.n:
+            raise ValueError(f"x0 has {x0.size} fractions, this HEM {self.n} kernels (the "
+                             "fractions of a restricted HEM are x[hem.kept])")
         M0 = float(self.magnetization_function(x0, H[0]))
         n = H.size - 1
         X, M = self._runner.run(x0, H[1:].reshape(1, -1), np.full((1, n), float(dt)))

@@ -177,7 +177,8 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
         amp = o.reference.amplitude_m if amplitude is None else amplitude
         per = o.reference.periods if periods is None else periods
         if not (amp > 0 and math.isfinite(amp)):
-            raise InputError(f"--amplitude {amp * 1e6:g} um: must be > 0 and finite")
+            raise InputError(f"amplitude {amp:g} m (--amplitude {amp * 1e6:g} um): must be "
+                             "> 0 and finite")
         if not (per > 0 and math.isfinite(per)):
             raise InputError(f"--periods {per:g}: must be > 0 and finite")
         reference = sine_reference(freq, amp, per, act.dt)
