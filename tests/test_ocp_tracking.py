@@ -108,6 +108,11 @@ def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(t
     again = hocp(*args, "--amplitude", "10")                 # no --force: refused
     assert again.returncode == 2 and "--force" in again.stderr
     assert (out / "control.csv").read_bytes() == before
+    # stopped before converging, at its bounds: the message says which, and what to try
+    short = hocp(*args[:-3], "--out", str(tmp_path / "short"), "--quiet", "--amplitude", "500",
+                 "--set", "ocp.ipopt.max_iter=3")
+    assert short.returncode == 1 and "did not converge (Maximum_Iterations_Exceeded)" in short.stderr
+    assert "at its bounds (" in short.stderr and "smaller --amplitude" in short.stderr
 
 
 def test_field_route_voltage_by_32_reproduces_the_field_with_an_ideal_amplifier():

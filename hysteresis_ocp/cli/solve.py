@@ -223,7 +223,10 @@ def run(args) -> int:
             ("current", r.i, "A")],
             f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
     if not r.success:
-        print(f"hocp solve: {solver} {failed} ({r.status}); results in {folder.path} "
+        at = problem.bounds_reached(r.u, r.i)
+        hint = (f"; its last iterate is at its bounds ({', '.join(at)}), so the reference may "
+                "be beyond the actuator's reach (a smaller --amplitude?)" if at else "")
+        print(f"hocp solve: {solver} {failed} ({r.status}){hint}; results in {folder.path} "
               "are marked failed", file=sys.stderr)
         return 1
     if not r.reference_achieved:
