@@ -290,3 +290,25 @@ def test_set_overrides_a_key_and_bad_items_are_named():
                            ("ocp.weights.R_per_V2_s=-1", "greater than or equal to 0")):
         with pytest.raises(ConfigError, match=fragment):
             override_config(cfg, [item])
+
+
+def test_a_run_that_overloads_the_coil_or_saturates_the_dac_says_so(quick_config, tmp_path):
+    weak = tmp_path / "weak.yaml"
+    weak.write_text(f"extends: {quick_config}\ncoil: {{current_rating_A_rms: 0.5}}\n")
+    proc = hocp("simulate", "--plant", str(weak), "--freq", "500", "--amplitude", "1",
+                "--periods", "2", "--out", str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 0 and proc.stdout == ""
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]       # one line
+    assert "warning: the coil's rms current" in proc.stderr and "above its rating 0.5 A" in proc.stderr
+    s = json.loads((tmp_path / "o/summary.json").read_text())
+    assert s["current_rms_A"] > 0.5 and s["dac_saturated_samples"] == 0
+    # a 10 V square-ish drive: every DAC sample at the rail
+    f = tmp_path / "rail.csv"
+    f.write_text("V_dac_V\n" + "".join(f"{10 if k % 20 < 10 else -10}\n" for k in range(40)))
+    narrow = tmp_path / "wide.yaml"
+    narrow.write_text(f"extends: {quick_config}\nmaterial: {{grid: {{field_window_A_per_m: null}}}}\n")
+    proc = hocp("simulate", "--plant", str(narrow), "--input", str(f), "--out", str(tmp_path / "r"),
+                "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((tmp_path / "r/summary.json").read_text())["dac_saturated_samples"] == 40
+    assert "the DAC saturated in 40 samples" in proc.stderr

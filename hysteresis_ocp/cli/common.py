@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 import numpy as np
 
 from .. import io
 from ..config import load_config
 from ..errors import InputError
+from ..plant import chain
 
 
 def add_config_options(p: argparse.ArgumentParser) -> None:
@@ -51,3 +53,27 @@ def read_dac_csv(path, plant) -> np.ndarray:
         raise InputError(f"{path}: V_dac_V is {u[k]:g} V at row {k + 2}, beyond the "
                          f"DAC range +-{full:g} V (rig.dac.range_V), which would clip it")
     return u
+
+
+def rig_limits(signals, plant) -> dict:
+    """How hard a run pushed the rig: samples with the DAC saturated, and the coil's rms
+    current against its rating (for summary.json)."""
+    dac = plant.rig.dac
+    v = np.asarray(signals["V_dac"], float)
+    saturated = (v >= dac.range_V - chain.lsb(dac)) | (v <= -dac.range_V)
+    return {"dac_saturated_samples": int(np.sum(saturated)),
+            "current_rms_A": float(np.sqrt(np.mean(np.asarray(signals["i"], float) ** 2))),
+            "current_rating_A_rms": plant.coil.current_rating_A_rms}
+
+
+def warn_limits(command: str, limits: dict) -> None:
+    """One line on stderr if the run saturated the DAC or overloaded the coil: the run
+    is valid as a simulation, but no real rig should be driven so."""
+    said = []
+    if limits["dac_saturated_samples"]:
+        said.append(f"the DAC saturated in {limits['dac_saturated_samples']} samples")
+    if limits["current_rms_A"] > limits["current_rating_A_rms"]:
+        said.append(f"the coil's rms current {limits['current_rms_A']:.3g} A is above its "
+                    f"rating {limits['current_rating_A_rms']:g} A (coil.current_rating_A_rms)")
+    if said:
+        print(f"hocp {command}: warning: {'; '.join(said)}", file=sys.stderr)

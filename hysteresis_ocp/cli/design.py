@@ -18,7 +18,7 @@ from .. import io
 from ..control import plots
 from ..ocp.problem import sine_reference
 from ..plant import Actuator
-from .common import add_output_options, check_positive, read_dac_csv
+from .common import add_output_options, check_positive, read_dac_csv, rig_limits, warn_limits
 
 DEFAULT_PLANT = "oty77-rig.yaml"
 
@@ -279,8 +279,7 @@ def run_track(args) -> int:
                "percent_rms_error_measured": res.percent_rms_error(True, start=lead),
                "percent_rms_error_true": res.percent_rms_error(False, start=lead),
                "max_abs_V_dac_V": float(np.nanmax(np.abs(s["V_dac"]))),
-               "current_rms_A": float(np.sqrt(np.mean(s["i"] ** 2))),
-               "current_rating_A_rms": plant.coil.current_rating_A_rms}
+               **rig_limits(s, plant)}
     with folder as out:
         io.write_csv(out / "track.csv", {
             "t_s": res.t, "r_m": s["r"], "y_meas_m": s["y_meas"], "y_m": s["y"], "e_m": s["e"],
@@ -288,6 +287,7 @@ def run_track(args) -> int:
         io.write_json(out / "summary.json", summary)
         plots.tracking(out / "track.png", res, f"{plant.name}: {controller}, {args.freq:g} Hz",
                        start=lead)
+    warn_limits("track", summary)
     if not args.quiet:
         print(f"wrote {folder.path}/: track.csv, summary.json, track.png ({controller} on "
               f"{plant.name}: error {summary['percent_rms_error_measured']:.3g} % measured, "

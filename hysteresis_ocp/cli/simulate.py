@@ -12,7 +12,7 @@ from ..experiment.facts import magnetization_peak_current
 from ..plant import Actuator
 from ..plant.protocol import prepare, run_drive
 from .common import (add_config_options, add_output_options, check_positive,
-                     load_design_and_plant, read_dac_csv)
+                     load_design_and_plant, read_dac_csv, rig_limits, warn_limits)
 
 HELP = """Open-loop drive of the plant: a sine of --freq Hz and --amplitude DAC volts (or the
 samples of --input CSV), after the config's magnetization protocol. Writes simulate.csv
@@ -86,14 +86,14 @@ def run(args) -> int:
             "remnant_displacement_m": prepared.y_remnant,
             "displacement_peak_to_peak_m": float(np.ptp(sig["y"])),
             "current_peak_A": float(np.max(np.abs(sig["i"]))),
-            "current_rms_A": float(np.sqrt(np.mean(sig["i"] ** 2))),
-            "current_rating_A_rms": plant.coil.current_rating_A_rms,
+            **rig_limits(sig, plant),
         }
         io.write_json(out / "summary.json", summary)
         plots.loops(out / "loops.png", sig["V_amp"], sig["i"], sig["y"], f"{plant.name}: {label}")
         plots.signals(out / "signals.png", res.t, [
             ("DAC", sig["V_dac"], "V"), ("current", sig["i"], "A"),
             ("displacement", sig["y"] * 1e6, "µm")], f"{plant.name}: {label}")
+    warn_limits("simulate", summary)
     if not args.quiet:
         print(f"wrote {folder.path}/: simulate.csv, summary.json, loops.png, signals.png "
               f"(y p-p {summary['displacement_peak_to_peak_m'] * 1e6:.1f} um, "
