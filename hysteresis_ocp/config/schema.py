@@ -113,21 +113,23 @@ class Force(Section):
 
 
 class Lumped(Section):
-    stiffness_N_per_m: Pos
-    mass_kg: Pos
-    damping_N_s_per_m: NonNeg
+    """Lumped structure (14)-(16): the rod and its load as one mass-spring-damper."""
+
+    stiffness_N_per_m: Pos = Field(description="k in (14), rod and load in series, N/m")
+    mass_kg: Pos = Field(description="m in (14), the moving mass, kg")
+    damping_N_s_per_m: NonNeg = Field(description="c in (14), N s/m")
 
 
 class Rod(Section):
     """Distributed rod (10)-(13), linear finite elements, fixed at x = 0, load at x = l."""
 
-    youngs_modulus_Pa: Pos
-    density_kg_per_m3: Pos
+    youngs_modulus_Pa: Pos = Field(description="E of the rod at its bias and preload, Pa")
+    density_kg_per_m3: Pos = Field(description="rho of the rod, kg/m^3")
     damping_Pa_s: NonNeg = Field(description="Kelvin-Voigt coefficient c_D in (11), Pa s")
     tip_stiffness_N_per_m: NonNeg = Field(description="k_L in (13)")
     tip_damping_N_s_per_m: NonNeg = Field(description="c_L in (13)")
     tip_mass_kg: NonNeg = Field(description="m_L in (13)")
-    n_elements: int = Field(ge=1, le=200)
+    n_elements: int = Field(ge=1, le=200, description="linear finite elements along the rod")
     modes: Optional[int] = Field(
         None, ge=1, description="keep the rod's lowest `modes` vibration modes and its static "
         "shape under a tip force (a Galerkin reduction, exact at 0 Hz); null: all "
