@@ -312,3 +312,12 @@ def test_a_run_that_overloads_the_coil_or_saturates_the_dac_says_so(quick_config
     assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "r/summary.json").read_text())["dac_saturated_samples"] == 40
     assert "the DAC saturated in 40 samples" in proc.stderr
+    # a probe so sensitive that the rod's rest position (47 um) is beyond the ADC's 10 um
+    clip = tmp_path / "clip.yaml"
+    clip.write_text(f"extends: {quick_config}\nrig: {{probe: {{m_per_V: 1.0e-5}}}}\n")
+    proc = hocp("simulate", "--plant", str(clip), "--freq", "500", "--amplitude", "1",
+                "--periods", "2", "--out", str(tmp_path / "c"), "--quiet")
+    s = json.loads((tmp_path / "c/summary.json").read_text())
+    assert s["adc_clipped_samples"] == s["samples"] + 1 and s["dac_saturated_samples"] == 0
+    assert "the displacement's ADC clipped in 41 samples" in proc.stderr
+    assert json.loads((tmp_path / "o/summary.json").read_text())["adc_clipped_samples"] == 0

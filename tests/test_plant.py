@@ -186,6 +186,13 @@ def test_leaving_the_field_window_is_an_error():
     act = Actuator(cfg)
     with pytest.raises(ModelRangeError, match=r"field_window_A_per_m \[3e\+04, 5e\+04\]"):
         act.simulate(np.full(50, 1.0))
+    # the run that left it is named: here the 1 V magnetization half cycle (4.6 A)
+    from hysteresis_ocp.plant.protocol import prepare
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8,
+                                     "field_window_A_per_m": [30e3, 50e3]}})
+    with pytest.raises(ModelRangeError, match=r"^the magnetization protocol \(protocol\.magnetization\): "
+                       ".* the field reached"):
+        prepare(Actuator(cfg), cache=False)
 
 
 def test_a_run_with_non_finite_values_is_an_error_not_a_result():

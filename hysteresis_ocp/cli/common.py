@@ -55,13 +55,22 @@ def read_dac_csv(path, plant) -> np.ndarray:
     return u
 
 
-def rig_limits(signals, plant) -> dict:
-    """How hard a run pushed the rig: samples with the DAC saturated, and the coil's rms
-    current against its rating (for summary.json)."""
-    dac = plant.rig.dac
-    v = np.asarray(signals["V_dac"], float)
-    saturated = (v >= dac.range_V - chain.lsb(dac)) | (v <= -dac.range_V)
+def rig_limits(signals, plant, y_meas_remnant: float = 0.0) -> dict:
+    """How hard a run pushed the rig: samples with the DAC saturated, samples where the
+    displacement's ADC clipped (``y_meas`` is relative to the remnant, which the ADC saw
+    too), and the coil's rms current against its rating (for summary.json)."""
+    rig = plant.rig
+
+    def at_rails(v, conv):       # quantize's rails are -range and range - 1 LSB
+        step = chain.lsb(conv)
+        return (v >= conv.range_V - 1.5 * step) | (v <= -conv.range_V + 0.5 * step)
+
+    saturated = at_rails(np.asarray(signals["V_dac"], float), rig.dac)
+    adc_v = ((np.asarray(signals["y_meas"], float) + y_meas_remnant)
+             / chain.displacement_from_adc(1.0, rig))
+    clipped = at_rails(adc_v, rig.adc)
     return {"dac_saturated_samples": int(np.sum(saturated)),
+            "adc_clipped_samples": int(np.sum(clipped)),
             "current_rms_A": float(np.sqrt(np.mean(np.asarray(signals["i"], float) ** 2))),
             "current_rating_A_rms": plant.coil.current_rating_A_rms}
 
@@ -72,6 +81,9 @@ def warn_limits(command: str, limits: dict) -> None:
     said = []
     if limits["dac_saturated_samples"]:
         said.append(f"the DAC saturated in {limits['dac_saturated_samples']} samples")
+    if limits["adc_clipped_samples"]:
+        said.append(f"the displacement's ADC clipped in {limits['adc_clipped_samples']} "
+                    "samples (rig.probe, rig.signal_amplifier, rig.adc)")
     if limits["current_rms_A"] > limits["current_rating_A_rms"]:
         said.append(f"the coil's rms current {limits['current_rms_A']:.3g} A is above its "
                     f"rating {limits['current_rating_A_rms']:g} A (coil.current_rating_A_rms)")

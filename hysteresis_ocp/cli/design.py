@@ -269,7 +269,8 @@ def run_track(args) -> int:
             raise InputError(f"--periods {periods:g}: shorter than one sample at {args.freq:g} Hz")
     folder = io.ResultFolder(args.out or f"results/track-{controller}-{args.freq:g}Hz", args.force)
 
-    res = ClosedLoop(Actuator(plant)).run(r, u_ff, gains, controller)
+    loop = ClosedLoop(Actuator(plant))
+    res = loop.run(r, u_ff, gains, controller)
     s = res.signals
     lead = int(np.sum(t < -1e-12)) if args.feedforward is not None else 0
     summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
@@ -279,7 +280,7 @@ def run_track(args) -> int:
                "percent_rms_error_measured": res.percent_rms_error(True, start=lead),
                "percent_rms_error_true": res.percent_rms_error(False, start=lead),
                "max_abs_V_dac_V": float(np.nanmax(np.abs(s["V_dac"]))),
-               **rig_limits(s, plant)}
+               **rig_limits(s, plant, loop.prepared().y_meas_remnant)}
     with folder as out:
         io.write_csv(out / "track.csv", {
             "t_s": res.t, "r_m": s["r"], "y_meas_m": s["y_meas"], "y_m": s["y"], "e_m": s["e"],

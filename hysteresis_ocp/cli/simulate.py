@@ -86,7 +86,7 @@ def run(args) -> int:
             "remnant_displacement_m": prepared.y_remnant,
             "displacement_peak_to_peak_m": float(np.ptp(sig["y"])),
             "current_peak_A": float(np.max(np.abs(sig["i"]))),
-            **rig_limits(sig, plant),
+            **rig_limits(sig, plant, prepared.y_meas_remnant),
         }
         io.write_json(out / "summary.json", summary)
         plots.loops(out / "loops.png", sig["V_amp"], sig["i"], sig["y"], f"{plant.name}: {label}")

@@ -35,6 +35,7 @@ import numpy as np
 from .. import codegen
 from ..config.loader import ConfigError
 from ..errors import InputError
+from ..plant.actuator import ModelRangeError
 from ..plant.protocol import run_drive
 from ..metrics import percent_rms_error
 from .problem import FIELD_SCALE, TrackingProblem
@@ -122,7 +123,10 @@ class MultipleShooting:
         r = p.reference
         w = 2 * np.pi * p.frequency_Hz
         k = np.arange(p.N)
-        probe = run_drive(act, 0.5 * np.sin(w * act.dt * k), p.prepared)
+        try:
+            probe = run_drive(act, 0.5 * np.sin(w * act.dt * k), p.prepared)
+        except ModelRangeError as exc:     # say which run left the model's range
+            raise ModelRangeError(f"the optimizer's initial guess (a 0.5 V probe sine): {exc}") from None
         gain = _harmonic(probe["y"][1:], w, act.dt * (k + 1)) / 0.5
         amp = np.max(np.abs(r))
         # within the current bound and the field window, so that the guess stays where the
@@ -135,7 +139,11 @@ class MultipleShooting:
         u_amp = min(amp / abs(gain), 0.9 * i_limit * 0.5 / np.max(np.abs(probe["i"])))
         phase = w * (act.dt * (k - p.lead_in) + p.t0_s) - np.angle(gain)
         u = np.clip(u_amp * np.sin(phase), -p.u_max, p.u_max)
-        sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
+        try:
+            sim = act.simulate(u, s0=p.prepared.state, keep_states=True)
+        except ModelRangeError as exc:
+            raise ModelRangeError(f"the optimizer's initial guess (a first-harmonic inverse of "
+                                  f"{u_amp:.3g} V): {exc}") from None
         S = sim.states
         Hk = act.coil.field(S[act.layout.i])
         frac = np.arange(1, self.m + 1) / self.m

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..codegen import cache_dir
 from ..config.schema import Protocol
-from .actuator import Actuator, SimulationResult
+from .actuator import Actuator, ModelRangeError, SimulationResult
 
 
 def magnetization_voltage(protocol: Protocol, dt: float) -> np.ndarray:
@@ -87,7 +87,10 @@ def prepare(act: Actuator, cache: bool = True) -> PreparedRig:
                 return PreparedRig.load(path)
             except (OSError, ValueError, KeyError):
                 pass                  # unreadable: run it again and replace it
-    res = act.simulate(u, s0=s0, noise=noise)
+    try:
+        res = act.simulate(u, s0=s0, noise=noise)
+    except ModelRangeError as exc:     # say which run left the model's range
+        raise ModelRangeError(f"the magnetization protocol (protocol.magnetization): {exc}") from None
     prepared = _offsets(act, res.state, res["y"][-1], res["y_meas"][-1], res)
     if path is not None:
         try:
