@@ -218,31 +218,28 @@ def _jsonable(o):
     raise TypeError(f"not JSON serializable: {type(o).__name__}")
 
 
-def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int = 2) -> np.ndarray:
-    """One column of a CSV of samples spaced dt apart (checked against a t_s column if any)."""
+def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int = 2,
+                    with_table: bool = False):
+    """One column of a CSV of samples spaced dt apart (checked against a t_s column if
+    any); with ``with_table`` also the whole file as ``read_table`` gives it, read once."""
     path = Path(path)
-    rows = read_csv_rows(path)
-    if not rows:
-        raise InputError(f"{path}: empty file")
-    header = csv_header(rows, path)
-    if column not in header:
-        raise InputError(f"{path}: no column '{column}' (columns: {', '.join(header)})")
-    data = numeric_rows(rows, header, path)
-    if data.shape[0] < min_samples:
-        raise InputError(f"{path}: needs at least {min_samples} samples")
-    values = data[:, header.index(column)]
-    if np.isnan(values[-1]):      # hocp's own files: the last sample holds no interval
-        data, values = data[:-1], values[:-1]
-    if data.shape[0] < min_samples:
+    table = read_table(path)
+    if column not in table:
+        raise InputError(f"{path}: no column '{column}' (columns: {', '.join(table)})")
+    values = table[column]
+    if values.size and np.isnan(values[-1]):   # hocp's own files: the last sample holds no interval
+        values = values[:-1]
+    n = values.size
+    if n < min_samples:
         raise InputError(f"{path}: needs at least {min_samples} samples")
     # only the column used (and the time) must be finite: hocp's own files leave, e.g.,
     # the reference empty over a lead-in
-    used = [header.index(column)] + ([header.index("t_s")] if "t_s" in header else [])
-    if not np.all(np.isfinite(data[:, used])):
+    t = table["t_s"][:n] if "t_s" in table else None
+    if not (np.all(np.isfinite(values)) and (t is None or np.all(np.isfinite(t)))):
         raise InputError(f"{path}: column '{column}' (or t_s) contains NaN or infinite values")
-    if "t_s" in header:
-        steps = np.diff(data[:, header.index("t_s")])
+    if t is not None:
+        steps = np.diff(t)
         if np.max(np.abs(steps - dt)) > 1e-6 * dt:
             raise InputError(f"{path}: t_s must be uniformly spaced at the rig's sample "
                              f"period {dt:g} s (found steps {steps.min():g}..{steps.max():g} s)")
-    return values
+    return (values, table) if with_table else values

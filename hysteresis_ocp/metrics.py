@@ -12,6 +12,5 @@ def percent_rms_error(y: np.ndarray, r: np.ndarray) -> float:
 
 def rms_difference_of_range(a: np.ndarray, b: np.ndarray) -> float:
     """RMS of a - b over the range (max - min) of b: how far one solver's signal is from
-    another's, as a fraction of the signal's swing."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.ptp(b))
+    another's, as a fraction of the signal's swing (eq. (35) with b as the output)."""
+    return percent_rms_error(b, a) / 100

@@ -38,11 +38,13 @@ def check_positive(value: float, option: str) -> None:
         raise InputError(f"{option} {value:g}: must be > 0 and finite")
 
 
-def read_dac_csv(path, plant) -> np.ndarray:
-    """The V_dac_V column of a voltage file at the plant's sample rate, refused where it
-    leaves the DAC range (the rig would clip it without a word)."""
-    u = io.read_signal_csv(path, "V_dac_V", 1.0 / plant.rig.sample_rate_Hz)
-    drive = io.read_table(path).get("drive")
+def read_dac_csv(path, plant):
+    """(u, table): the V_dac_V column of a voltage file at the plant's sample rate, refused
+    where it leaves the DAC range (the rig would clip it without a word), and the whole
+    file's columns."""
+    u, table = io.read_signal_csv(path, "V_dac_V", 1.0 / plant.rig.sample_rate_Hz,
+                                  with_table=True)
+    drive = table.get("drive")
     if drive is not None and np.any(drive == 0):
         raise InputError(f"{path}: a playback file (hocp solve's protocol, then drive, for a "
                          "real-time board); here the protocol is run by hocp itself: use the "
@@ -52,7 +54,7 @@ def read_dac_csv(path, plant) -> np.ndarray:
         k = int(np.argmax(np.abs(u)))
         raise InputError(f"{path}: V_dac_V is {u[k]:g} V at row {k + 2}, beyond the "
                          f"DAC range +-{full:g} V (rig.dac.range_V), which would clip it")
-    return u
+    return u, table
 
 
 def rig_limits(signals, plant, y_meas_remnant: float = 0.0) -> dict:

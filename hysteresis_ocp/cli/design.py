@@ -13,7 +13,7 @@ from ..config.loader import packaged_config_dir, resolve_config_path
 from ..control import ClosedLoop, PIGains
 from ..control import design as D
 from ..control.pi import pi_frequency_response
-from ..errors import InputError, check_frequency
+from ..errors import InputError, check_frequency, sample_count
 from .. import io
 from ..control import plots
 from ..ocp.problem import sine_reference
@@ -216,11 +216,10 @@ def _refuse_failed_solve(path) -> None:
 def run_track(args) -> int:
     design, plant = _design_and_plant(args)
     ref = design.ocp.reference
-    amplitude_um = ref.amplitude_m * 1e6 if args.amplitude is None else args.amplitude
-    args.amplitude = amplitude_um
+    amp_um = ref.amplitude_m * 1e6 if args.amplitude is None else args.amplitude
     dt = 1.0 / plant.rig.sample_rate_Hz
     check_frequency(args.freq, plant.rig.sample_rate_Hz)
-    check_positive(args.amplitude, "--amplitude")
+    check_positive(amp_um, "--amplitude")
     controller = args.controller.replace("-", "_")
     if controller == "pi" and args.feedforward is not None:
         raise InputError("--feedforward: not used by --controller pi (use hybrid or open-loop)")
@@ -231,28 +230,26 @@ def run_track(args) -> int:
     if args.feedforward is not None:
         ff = args.feedforward
         _refuse_failed_solve(ff)
-        u_ff = read_dac_csv(ff, plant)
+        u_ff, table = read_dac_csv(ff, plant)
         n = u_ff.size
         # hocp solve's files start with a lead-in (rows at t < 0): the reference starts
         # at t = 0; before it the rod rests (PI) or follows the predicted path (hybrid)
-        table = io.read_table(ff)
         t = (table["t_s"][0] if "t_s" in table else 0.0) + dt * np.arange(n + 1)
         n_lead = int(np.sum(t < -1e-12))
-        if args.periods is not None:
-            check_positive(args.periods, "--periods")
-        if args.periods is not None and round(args.periods / args.freq / dt) != n - n_lead:
-            raise InputError(f"--periods {args.periods:g}: {round(args.periods / args.freq / dt)} "
-                             f"samples, but --feedforward has {n - n_lead} after its lead-in")
-        r = np.where(t >= -1e-12, args.amplitude * 1e-6 * np.sin(2 * np.pi * args.freq * t), 0.0)
+        asked = None if args.periods is None else sample_count(args.periods, args.freq, dt)
+        if asked is not None and asked != n - n_lead:
+            raise InputError(f"--periods {args.periods:g}: {asked} samples, but --feedforward "
+                             f"has {n - n_lead} after its lead-in")
+        r = np.where(t >= -1e-12, amp_um * 1e-6 * np.sin(2 * np.pi * args.freq * t), 0.0)
         solved_for = table.get("r_m")
         if solved_for is not None:         # hocp solve's file: it says what it was solved for
             m = min(solved_for.size, n + 1)
             both = np.isfinite(solved_for[:m]) & (t[:m] >= -1e-12)
             gap = np.max(np.abs(solved_for[:m][both] - r[:m][both]), initial=0.0)
-            if gap > 1e-3 * args.amplitude * 1e-6:
+            if gap > 1e-3 * amp_um * 1e-6:
                 raise InputError(f"--feedforward {ff}: solved for another reference "
                                  f"(its r_m differs from the --freq {args.freq:g} Hz, --amplitude "
-                                 f"{args.amplitude:g} um sine by up to {gap * 1e6:.3g} um)")
+                                 f"{amp_um:g} um sine by up to {gap * 1e6:.3g} um)")
         pred = table.get("y_pred_m")
         if controller == "hybrid" and pred is not None and n_lead:
             bad = np.flatnonzero(~np.isfinite(pred[:n_lead]))
@@ -264,7 +261,7 @@ def run_track(args) -> int:
     else:
         periods = ref.periods if args.periods is None else args.periods
         check_positive(periods, "--periods")
-        r = sine_reference(args.freq, args.amplitude * 1e-6, periods, dt)
+        r = sine_reference(args.freq, amp_um * 1e-6, periods, dt)
         if r.size < 2:
             raise InputError(f"--periods {periods:g}: shorter than one sample at {args.freq:g} Hz")
     folder = io.ResultFolder(args.out or f"results/track-{controller}-{args.freq:g}Hz", args.force)
@@ -274,7 +271,7 @@ def run_track(args) -> int:
     s = res.signals
     lead = int(np.sum(t < -1e-12)) if args.feedforward is not None else 0
     summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
-               "freq_Hz": args.freq, "amplitude_m": args.amplitude * 1e-6,
+               "freq_Hz": args.freq, "amplitude_m": amp_um * 1e-6,
                "samples": int(r.size - 1), "lead_in_samples": lead,
                "gains": gains.as_dict(design.geometry.length_m),
                "percent_rms_error_measured": res.percent_rms_error(True, start=lead),

@@ -44,7 +44,7 @@ def run(args) -> int:
     _, plant = load_design_and_plant(args)
     dt = 1.0 / plant.rig.sample_rate_Hz
     if args.input is not None:
-        u = read_dac_csv(args.input, plant)
+        u, _ = read_dac_csv(args.input, plant)
         label, default_out = Path(args.input).name, f"results/simulate-{Path(args.input).stem}"
     else:
         check_frequency(args.freq, plant.rig.sample_rate_Hz)

@@ -117,6 +117,16 @@ class MultipleShooting:
         f = ca.Function("ms_step", [s0, u, H, M], [s, ca.vertcat(*res)])
         return f.expand()
 
+    def _field_window(self) -> tuple[float, float] | None:
+        """``material.grid.field_window_A_per_m`` (A/m) WINDOW_INSET of its span inside,
+        where the optimizer's fields stay, so that a replay with the DAC's quantization
+        stays inside the window too; None without a window."""
+        window = self.act.cfg.material.grid.field_window_A_per_m
+        if window is None:
+            return None
+        inset = WINDOW_INSET * (window[1] - window[0])
+        return window[0] + inset, window[1] - inset
+
     def _initial_guess(self) -> dict:
         """Simulate the design model with a first-harmonic inverse of its own response."""
         p, act = self.problem, self.act
@@ -129,10 +139,10 @@ class MultipleShooting:
             raise ModelRangeError(f"the optimizer's initial guess (a 0.5 V probe sine): {exc}") from None
         gain = _harmonic(probe["y"][1:], w, act.dt * (k + 1)) / 0.5
         amp = np.max(np.abs(r))
-        # within the current bound and the field window, so that the guess stays where the
-        # model is valid (the field is linear in the current)
+        # within the current bound and the optimizer's field window, so that the guess
+        # stays where the model is valid (the field is linear in the current)
         i_limit = p.current_peak
-        window = act.cfg.material.grid.field_window_A_per_m
+        window = self._field_window()
         if window is not None:
             H0, per_A = float(act.coil.field(0.0)), float(act.coil.field(1.0) - act.coil.field(0.0))
             i_limit = min(i_limit, min(H0 - window[0], window[1] - H0) / abs(per_A))
@@ -262,13 +272,11 @@ class MultipleShooting:
         lb[0], ub[0] = -p.u_max, p.u_max
         # substep fields within the current bound too, and within the field window where
         # the reduced HEM is valid (for the packaged actuator the current bound is inside
-        # it; another actuator's window may be the narrower one), kept WINDOW_INSET of its
-        # span inside, so that a replay with the DAC's quantization stays inside too
+        # it; another actuator's window may be the narrower one)
         H_lo, H_hi = float(act.coil.field(-p.current_peak)), float(act.coil.field(p.current_peak))
-        window = act.cfg.material.grid.field_window_A_per_m
+        window = self._field_window()
         if window is not None:
-            inset = WINDOW_INSET * (window[1] - window[0])
-            H_lo, H_hi = max(H_lo, window[0] + inset), min(H_hi, window[1] - inset)
+            H_lo, H_hi = max(H_lo, window[0]), min(H_hi, window[1])
         lb[1:1 + m], ub[1:1 + m] = H_lo / FIELD_SCALE, H_hi / FIELD_SCALE
         i_row = head + act.layout.i
         lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
