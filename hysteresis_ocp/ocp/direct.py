@@ -27,6 +27,8 @@ conditions, to IPOPT's tolerance.
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 import time
 
 import casadi as ca
@@ -88,8 +90,9 @@ class MultipleShooting:
         self.res_kinds = (["M"] * self.m + ["H"] * (self.m - 1) + ["u"] if self.field_route
                           else ["H", "M"] * self.m)
         self.step = self._step_function()
-        self._guess = self._initial_guess()
         self._build()
+        if scale_like is None:
+            self.w0                # the initial guess, part of the build as always
         self.build_s = time.perf_counter() - t0
 
     # --- model -----------------------------------------------------------------------
@@ -126,6 +129,20 @@ class MultipleShooting:
             return None
         inset = WINDOW_INSET * (window[1] - window[0])
         return window[0] + inset, window[1] - inset
+
+    @cached_property
+    def _guess(self) -> dict:
+        """The initial guess (``_initial_guess``), simulated when first needed: a warm
+        start from a transcription it scales like needs none."""
+        return self._initial_guess()
+
+    @cached_property
+    def w0(self) -> np.ndarray:
+        """The initial guess as IPOPT's scaled variables."""
+        g, act = self._guess, self.act
+        return np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
+                          g["M"] / self.s_scale[act.layout.M],
+                          g["S"] / self.s_scale[:, None]]).ravel("F")
 
     def _initial_guess(self) -> dict:
         """Simulate the design model with a first-harmonic inverse of its own response."""
@@ -210,13 +227,12 @@ class MultipleShooting:
 
     def _build(self):
         p, act, N, ns, m = self.problem, self.act, self.problem.N, self.ns, self.m
-        g = self._guess
         like = self._scale_like
         if like is not None and like.ns == ns and like.m == m:
             self.s_scale = like.s_scale
         else:
-            self.s_scale = np.maximum(
-                np.max(np.abs(np.hstack([g["S"], p.prepared.state[:, None]])), axis=1), 1e-12)
+            self.s_scale = np.maximum(np.max(np.abs(np.hstack(
+                [self._guess["S"], p.prepared.state[:, None]])), axis=1), 1e-12)
             self.s_scale[act.layout.x] = 1.0     # fractions live in [0, 1]; the guess may
             # leave some at exactly 0, whose own scale would magnify every later change
         head = self.head = 1 + 2 * m           # u, H[m], M[m] before s_next in v
@@ -282,9 +298,6 @@ class MultipleShooting:
         lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
         ub[i_row] = p.current_peak / self.s_scale[act.layout.i]
         self.lbw, self.ubw = lb.ravel("F"), ub.ravel("F")
-        self.w0 = np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
-                             g["M"] / self.s_scale[act.layout.M],
-                             g["S"] / self.s_scale[:, None]]).ravel("F")
         ip = act.cfg.ocp.ipopt
         opts = {"ipopt.max_iter": ip.max_iter, "ipopt.tol": ip.tol,
                 "ipopt.mu_strategy": ip.mu_strategy, "ipopt.print_level": ip.print_level,
@@ -353,7 +366,7 @@ class MultipleShooting:
         """``opts`` with an iteration callback that logs IPOPT's progress (ocp.progress);
         the callback is kept alive as long as this transcription."""
         cb = IterationLog(f"iteration_log_{len(self._callbacks)}", f"{hessian} Hessian",
-                          self.w0.size, self.lbg, self.ubg)
+                          self.lbw.size, self.lbg, self.ubg)
         self._callbacks.append(cb)
         return {**opts, "iteration_callback": cb}
 
@@ -381,13 +394,18 @@ class MultipleShooting:
         exact Hessian: Gauss-Newton converges slowly when the residual is large (a
         reference the actuator cannot follow), the exact Hessian does not."""
         p, act = self.problem, self.act
-        args = dict(x0=self.w0, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        args = dict(lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
         solver = self.solver
         if warm is not None:
-            if warm.warm["x"].size != self.w0.size or warm.warm["lam_g"].size != self.lbg.size:
+            if warm.warm["x"].size != self.lbw.size or warm.warm["lam_g"].size != self.lbg.size:
                 raise ValueError("warm start from a problem of another shape")
             args.update(x0=warm.warm["x"], lam_x0=warm.warm["lam_x"], lam_g0=warm.warm["lam_g"])
             solver = self._warm_solver()
+        else:
+            fresh, t0 = "w0" not in self.__dict__, time.perf_counter()
+            args.update(x0=self.w0)
+            if fresh:               # the guess of a transcription made with scale_like
+                self.build_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         sol = solver(**args)
         stats = solver.stats()

@@ -15,6 +15,7 @@ memory of the first-order hold of the force.
 from __future__ import annotations
 
 import hashlib
+import json
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -93,6 +94,9 @@ class SimulationResult:
         return self.signals[name]
 
 
+_HEMS: dict[str, tuple] = {}     # see Actuator._hem_and_initial_fractions
+
+
 class Actuator:
     """Plant built from an :class:`ActuatorConfig` (design model or virtual rig)."""
 
@@ -120,7 +124,20 @@ class Actuator:
     @staticmethod
     def _hem_and_initial_fractions(cfg: ActuatorConfig):
         """The HEM (restricted to the field window, if the config has one) and the
-        fractions of its kernels at rest in the bias field per ``initial_state``."""
+        fractions of its kernels at rest in the bias field per ``initial_state``; built
+        once per process for the keys it depends on (configs differing elsewhere, such
+        as a calibrated force coefficient, share it: its symbolic build costs 0.2-0.4 s)."""
+        key = json.dumps([cfg.material.model_dump(), cfg.coil.bias_field_A_per_m,
+                          cfg.initial_state], sort_keys=True, default=str)
+        if key not in _HEMS:
+            if len(_HEMS) >= 8:
+                _HEMS.pop(next(iter(_HEMS)))
+            _HEMS[key] = Actuator._build_hem_and_fractions(cfg)
+        hem, x = _HEMS[key]
+        return hem, x.copy()
+
+    @staticmethod
+    def _build_hem_and_fractions(cfg: ActuatorConfig):
         hem = build_hem(cfg.material)
         start = {"virgin": 0.5, "positive": 1.0, "negative": 0.0}[cfg.initial_state]
         x = hem.relaxed_state(cfg.coil.bias_field_A_per_m, start * np.ones(hem.n))
