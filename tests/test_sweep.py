@@ -237,3 +237,115 @@ def test_shipped_experiment_files_are_valid(path):
     from hysteresis_ocp.experiment.sweep import Experiment
     exp = Experiment.load(path)
     assert exp.units and exp.spec.name == path.stem
+
+
+# --- calibration in the operating regime (experiment key `calibration`) ------------------
+FIT_A1 = "calibration: {method: fit, params: [force.a1_N_per_A_m]}\n"
+SCALE = "calibration: {method: output_scale}\n"
+
+
+def _run_on_plant_with_a1(tmp_path, calibration, a1):
+    """One 3-period 1 kHz case with ``calibration`` on the design model whose a1 is
+    ``a1``: the results folder and the case's record."""
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 1000, periods: 3}]", extra=calibration)
+    exp.write_text(exp.read_text().replace("plant_overrides:\n",
+                                           f"plant_overrides:\n  force: {{a1_N_per_A_m: {a1}}}\n"))
+    out = tmp_path / "res"
+    proc = hocp("run", str(exp), "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return out, json.loads((out / "runs/1000Hz_3p-10um/unit.json").read_text())
+
+
+def test_output_scale_finds_the_plants_force_scale_and_fixes_the_open_loop(tmp_path):
+    """The plant is the design model with a1 3 % higher: the closed-form scale of its
+    open-loop response is 1.03 to the noise and quantization (its interval holds it),
+    and the input solved on the scaled design brings the open loop back to the floor."""
+    out, unit = _run_on_plant_with_a1(tmp_path, SCALE, 65.4 * 1.03)
+    cal = unit["calibration"]
+    assert cal["method"] == "output_scale" and cal["success"]
+    assert cal["scale"] == pytest.approx(1.03, rel=1e-3)
+    assert cal["scale_ci95"][0] <= 1.03 <= cal["scale_ci95"][1]
+    fitted = cal["params"]["force.a1_N_per_A_m"]
+    assert fitted["start"] == 65.4 and fitted["value"] == pytest.approx(65.4 * cal["scale"])
+    before, after = cal["uncalibrated"]["open_loop"], unit["runs"]["open_loop"]["percent_rms_error"]
+    assert before > 0.9 and after < 0.1     # 3 % of the amplitude (in % of the p-p), then the floor
+    assert unit["ocp"]["status"] == cal["uncalibrated_ocp"]["status"] == "Solve_Succeeded"
+    rows = {r["controller"]: r for r in table(out)}
+    assert float(rows["hybrid"]["uncalibrated_percent_rms_error"]) == cal["uncalibrated"]["hybrid"]
+    assert f"| 1000Hz_3p-10um | {fitted['value']:.5g} (" in (out / "tiny.md").read_text()
+    for name in ("calibration.csv", "ocp_uncalibrated.csv", "ocp.csv"):
+        assert (out / "runs/1000Hz_3p-10um" / name).exists(), name
+
+
+def test_the_displacement_is_exactly_proportional_to_the_force_scale():
+    """What output_scale rests on: the design model driven by one DAC sequence, with a1
+    and a2 multiplied by s, reports s times the displacement (closed form against the
+    simulation), because the force does not act back on the magnetization."""
+    import numpy as np
+    from hysteresis_ocp.config import load_config
+    from hysteresis_ocp.config.loader import override_config
+    from hysteresis_ocp.experiment.calibration import modelled_measurement
+    cfg = override_config(load_config("oty77.yaml"), [
+        "material.grid={n_coercive: 2, n_interaction: 8}", "protocol.magnetization=null",
+        "numerics.substeps=1", "force.a2_N_m2_per_A2=1.0e-9"])
+    V = 1.5 * np.sin(2 * np.pi * 700 * 1e-4 * np.arange(40))
+    y = modelled_measurement(cfg, V)
+    scaled = override_config(cfg, [f"force.a1_N_per_A_m={65.4 * 1.02}", "force.a2_N_m2_per_A2=1.02e-9"])
+    ys = modelled_measurement(scaled, V)
+    assert np.ptp(y) > 1e-6
+    assert np.max(np.abs(ys - 1.02 * y)) < 1e-9 * np.ptp(y)
+
+
+def test_fit_calibration_recovers_the_displacement_scale_like_hocp_fit(tmp_path):
+    """method fit: hocp fit's least squares on the recording, driven by the measured
+    current; hocp fit on the recording the sweep wrote gives the same value."""
+    a1 = 65.4 * 1.03
+    out, unit = _run_on_plant_with_a1(tmp_path, FIT_A1, a1)
+    cal = unit["calibration"]
+    fitted = cal["params"]["force.a1_N_per_A_m"]
+    assert cal["method"] == "fit" and cal["success"]
+    assert fitted["value"] == pytest.approx(a1, rel=2e-3)
+    start = tmp_path / "design.yaml"
+    start.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\n" + "\n".join(
+        f"{k}: {v}" for k, v in TINY.items()) + "\nocp: {output: measurement}\n")
+    fit = hocp("fit", str(out / "runs/1000Hz_3p-10um/calibration.csv"), "--config", str(start),
+               "--params", "force.a1_N_per_A_m", "--no-voltage", "--out", str(tmp_path / "f.yaml"))
+    assert fit.returncode == 0, fit.stderr
+    assert f"{fitted['value']:.6g}" in fit.stdout
+
+
+def test_calibrated_records_that_are_not_whole_count_as_not_run(tmp_path):
+    from hysteresis_ocp.experiment import tables
+    from hysteresis_ocp.experiment.sweep import Experiment
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 1000}]", extra=SCALE)
+    out = tmp_path / "res"
+    assert hocp("run", str(exp), "--out", str(out), "--quiet").returncode == 0
+    unit = Experiment.load(exp).units[0]
+    path = out / "runs/1000Hz/unit.json"
+    good = json.loads(path.read_text())
+    assert tables.read_record(path.parent, unit) is not None
+    for broken in ({"params": "force.a1_N_per_A_m"}, {"uncalibrated": {"hybrid": "low"}},
+                   {"uncalibrated_ocp": {}}, {"seconds": None}):
+        path.write_text(json.dumps({**good, "calibration": {**good["calibration"], **broken}}))
+        assert tables.read_record(path.parent, unit) is None, broken
+
+
+@pytest.mark.parametrize("extra, fragments", [
+    ("calibration: {method: fit, params: [force.no_such_key]}\n",
+     ["calibration.params", "unknown parameter 'force.no_such_key'"]),
+    ("calibration: {method: fit, params: []}\n", ["calibration.params", "at least 1"]),
+    ("calibration: {params: [force.a1_N_per_A_m]}\n", ["calibration", "params: only with method: fit"]),
+    ("calibration: {colour: red}\n", ["calibration.colour", "unknown key"]),
+    ("calibration: {method: guess}\n", ["calibration.method"]),
+    ("calibration: {hessian: newton}\n", ["calibration.hessian"]),
+])
+def test_malformed_calibrations_give_one_line_naming_the_key(tmp_path, extra, fragments):
+    exp = experiment(tmp_path, extra=extra)
+    assert_clean_error(hocp("run", str(exp), "--out", str(tmp_path / "res")), *fragments)
+
+
+def test_a_calibration_needs_the_optimal_input(tmp_path):
+    exp = experiment(tmp_path, extra=SCALE)
+    exp.write_text(exp.read_text().replace("[pi, open_loop, hybrid]", "[pi]"))
+    assert_clean_error(hocp("run", str(exp), "--out", str(tmp_path / "res")),
+                       "calibration", "open_loop or hybrid")

@@ -9,7 +9,10 @@ A unit is one case with one key combination: the optimal open-loop input on the 
 model (if any controller needs it), then every controller on the plant, all with the same
 seeded noise. Units whose solve would be the same (they differ only in the PI gains,
 ``design.control``, or in plant keys) form a group that solves once, in one process;
-groups run in parallel processes. Each unit writes its files and, last, ``unit.json``. A
+groups run in parallel processes. With ``calibration`` the solve is followed by the
+plant's open-loop recording of its input, a calibration of the design on it and a second
+solve on the calibrated design (``calibration.py``). Each unit writes its files and,
+last, ``unit.json``. A
 unit whose ``unit.json`` says done is skipped when the sweep is started again; a unit that
 fails records its reason there and is tried again.
 """
@@ -25,20 +28,25 @@ from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..config.loader import (ConfigError, at_key_path, deep_merge, format_validation_error,
-                             read_config_data, read_yaml, resolve_config_path, validate_config)
+                             override_config, read_config_data, read_yaml, resolve_config_path,
+                             validate_config)
 from ..config.schema import ActuatorConfig
 from ..control.closed_loop import CONTROLLERS, ClosedLoop
 from ..control.pi import PIGains
-from ..errors import check_frequency, sample_count
+from ..errors import InputError, check_frequency, sample_count
+from ..fit import Parameters
 from ..ocp import tracking_problem
 from ..ocp.continuation import solve_with_continuation, stage_configs
+from ..ocp.direct import MultipleShooting
 from ..ocp.windows import solve_tracking
 from ..plant import Actuator
 from ..plant.actuator import sensor_noise
 from .. import io
+from .calibration import (DEFAULT_PARAMS, calibrate, output_scale, recording_columns,
+                          recording_of)
 
 NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 
@@ -58,6 +66,39 @@ class ReferenceSpec(_Spec):
     periods: float = Field(4.25, gt=0)
 
 
+class CalibrationSpec(_Spec):
+    """Calibrate the design on the plant in each case's operating regime before the final
+    solve (``experiment.calibration``; docs/experiments.md)."""
+
+    method: Literal["output_scale", "fit"] = Field(
+        "output_scale", description="output_scale: the force coefficients scaled to the "
+        "recorded displacement, the model driven by the recorded DAC command (closed "
+        "form); fit: hocp fit's least squares of `params`, driven by the recorded current")
+    params: Optional[list[str]] = Field(
+        None, min_length=1, description="method fit: config key paths to fit (hocp fit "
+        "--params; default the displacement scale force.a1_N_per_A_m)")
+    voltage: bool = Field(False, description="method fit: also fit the current-voltage "
+                          "relation (hocp fit without --no-voltage)")
+    max_evaluations: int = Field(60, ge=1, le=10000, description="method fit: per "
+                                 "least-squares pass")
+    hessian: Literal["gauss-newton", "exact"] = Field(
+        "exact", description="Hessian of the solve on the fitted design, warm from the "
+        "uncalibrated optimum: exact (Newton near a solution: 4-7 iterations on Table 3's "
+        "cases, where Gauss-Newton took 5-21) or the design's ocp.hessian")
+
+    @model_validator(mode="after")
+    def _fit_options(self):
+        if self.method != "fit":       # (compared with the defaults: dumps carry them all)
+            for key in ("params", "voltage", "max_evaluations"):
+                if getattr(self, key) != type(self).model_fields[key].default:
+                    raise ValueError(f"{key}: only with method: fit")
+        return self
+
+    @property
+    def fit_params(self) -> list[str]:
+        return list(self.params or DEFAULT_PARAMS)
+
+
 class ExperimentSpec(_Spec):
     """An experiment file, validated."""
 
@@ -73,6 +114,8 @@ class ExperimentSpec(_Spec):
     cases: list[Case] = Field(min_length=1)
     sweep: dict[str, list] = Field(default_factory=dict, description="config key path "
                                    "(design.* or plant.*) -> values; cartesian product")
+    calibration: Optional[CalibrationSpec] = Field(
+        None, description="identify the design on the plant per case, then solve again")
     error_on: Literal["measurement", "displacement"] = "measurement"
     noise_seed: int = Field(0, ge=0, description="seed of the per-unit ADC noise streams")
     paper: dict[str, dict[float, float]] = Field(
@@ -158,9 +201,21 @@ class Experiment:
                          f"{path}: cases ({u['id']}): periods")
             if any(c != "pi" for c in spec.controllers):
                 stage_configs(design)        # a design kernel the optimizer can take
+            if spec.calibration is not None:
+                if spec.controllers == ["pi"]:
+                    raise ConfigError(f"{path}: calibration: fits the rig's response to the "
+                                      "optimal input; list open_loop or hybrid in controllers")
+                try:
+                    if spec.calibration.method == "fit":
+                        Parameters(design, spec.calibration.fit_params)
+                except InputError as exc:
+                    raise ConfigError(f"{path}: calibration.params: "
+                                      + str(exc).removeprefix("--params").lstrip(": ")) from None
             dumps.append([design.model_dump(), plant.model_dump()])
         exp._dumps = dumps
-        exp._solve_keys = {u["id"]: _solve_key(d[0], u) for u, d in zip(exp.units, dumps)}
+        # a calibrated solve depends on the plant too (it is fitted to the plant's response)
+        exp._solve_keys = {u["id"]: _solve_key(d[0], u, d[1] if spec.calibration else None)
+                           for u, d in zip(exp.units, dumps)}
         return exp
 
     def groups(self, units: list[dict]) -> list[list[dict]]:
@@ -230,12 +285,13 @@ def _config_key(cfg: ActuatorConfig) -> str:
     return json.dumps(cfg.model_dump(), sort_keys=True, default=str)
 
 
-def _solve_key(design_dump: dict, unit: dict) -> str:
+def _solve_key(design_dump: dict, unit: dict, plant_dump: dict | None = None) -> str:
     """What a unit's tracking problem and optimal solve depend on: the design config
-    except its feedback gains (``control``), and the case."""
+    except its feedback gains (``control``), the case, and, with a calibration, the
+    plant config (the calibrated solve is fitted to the plant's recorded response)."""
     design = {k: v for k, v in design_dump.items() if k != "control"}
-    return json.dumps([design, unit["frequency_Hz"], unit["periods"], unit["amplitude_m"]],
-                      sort_keys=True, default=str)
+    return json.dumps([design, unit["frequency_Hz"], unit["periods"], unit["amplitude_m"],
+                       plant_dump], sort_keys=True, default=str)
 
 
 def run_units(spec_data: dict, source: str, units: list[dict], folders: list[str]) -> list[dict]:
@@ -257,6 +313,68 @@ def _once(shared: dict, key: str, build):
     if isinstance(shared[key], Exception):
         raise shared[key]
     return shared[key]
+
+
+def _ocp_record(sol, solved_in: str) -> dict:
+    """A solve's row of the tables (``unit.json``'s ``ocp``)."""
+    return {"status": sol.status, "success": sol.success,
+            "reference_achieved": sol.reference_achieved, "iterations": sol.iterations,
+            "build_s": sol.build_s, "solve_s": sol.solve_s,
+            "percent_rms_error_predicted": sol.percent_rms_error, "solved_in": solved_in}
+
+
+def _ocp_columns(sol) -> dict:
+    """A solve as ``ocp.csv``: the input, the predicted current and output, the reference."""
+    return {"t_s": sol.t, "V_dac_V": np.append(sol.u, np.nan), "i_A": sol.i,
+            "y_pred_m": sol.y, "r_m": sol.reference}
+
+
+def _solve_design(design: ActuatorConfig, problem, unit: dict, warm=None):
+    """(result, transcription or None): the optimal solve as the design config says
+    (a continuation in the smoothing first, if it has stages), warm from ``warm`` =
+    (result, transcription) of a problem of the same shape if given."""
+    if len(stage_configs(design)) > 1:
+        return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
+                                       unit["periods"]).result, None
+    if warm is not None and warm[1] is not None and problem.input == "voltage" and (
+            design.ocp.window_samples is None):
+        ms = MultipleShooting(problem, scale_like=warm[1])
+        if ms.lbw.size == warm[0].warm["x"].size and ms.lbg.size == warm[0].warm["lam_g"].size:
+            return ms.solve(warm[0]), ms
+    return solve_tracking(problem)
+
+
+def _solve(design: ActuatorConfig, problem, unit: dict, loop: ClosedLoop, spec, noise) -> dict:
+    """A group's optimal solve: {"solution", "solved_in"}, and with ``spec.calibration``
+    the uncalibrated solve, the rig's open-loop run of it (with the unit's ``noise``: it
+    is the uncalibrated open-loop run, and the recording), the fit, and the solve on the
+    fitted design ({"calibration": ...})."""
+    sol, ms = _solve_design(design, problem, unit)
+    out = {"solution": sol, "solved_in": unit["id"]}
+    c = spec.calibration
+    if c is None or not sol.usable:
+        return out
+    lead = problem.lead_in
+    run = loop.run(np.concatenate([sol.y[:lead], problem.reference]), sol.u,
+                   controller="open_loop", noise=noise)
+    if c.method == "output_scale":
+        cal = output_scale(design, run, problem.actuator)
+    else:
+        cal = calibrate(design, recording_of(run, f"{unit['id']} open loop"), c.fit_params,
+                        use_voltage=c.voltage, max_evaluations=c.max_evaluations)
+        if not cal.result.success:
+            raise RuntimeError(f"calibration: the fit of {', '.join(c.fit_params)} did not "
+                               f"converge ({cal.result.status})")
+    fitted = cal.design
+    if c.hessian != fitted.ocp.hessian:
+        fitted = override_config(fitted, [f"ocp.hessian={c.hessian}"])
+    problem2 = tracking_problem(fitted, unit["frequency_Hz"], unit["amplitude_m"],
+                                unit["periods"], actuator=Actuator(fitted))
+    sol2, _ = _solve_design(fitted, problem2, unit, warm=(sol, ms))
+    summary = cal.summary()
+    summary["uncalibrated_open_loop"] = run.percent_rms_error(spec.error_on == "measurement", lead)
+    return {**out, "solution": sol2, "calibration": {
+        "nominal": sol, "summary": summary, "recording": recording_columns(run)}}
 
 
 def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
@@ -288,25 +406,25 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         needs_ocp = any(c != "pi" for c in spec.controllers)
         u_star = None
         if needs_ocp:
-            def solve():
-                if len(stage_configs(design)) > 1:    # a continuation in the smoothing first
-                    return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
-                                                   unit["periods"]).result, unit["id"]
-                return solve_tracking(problem)[0], unit["id"]
-            sol, solved_in = _once(shared, "solution", solve)
-            record["ocp"] = {"status": sol.status, "success": sol.success,
-                             "reference_achieved": sol.reference_achieved,
-                             "iterations": sol.iterations, "build_s": sol.build_s,
-                             "solve_s": sol.solve_s, "percent_rms_error_predicted": sol.percent_rms_error,
-                             "solved_in": solved_in}
-            io.write_csv(out / "ocp.csv", {"t_s": sol.t, "V_dac_V": np.append(sol.u, np.nan),
-                                           "i_A": sol.i, "y_pred_m": sol.y, "r_m": sol.reference})
+            solved = _once(shared, "solution", lambda: _solve(
+                design, problem, unit, loop, spec, noise))
+            sol = solved["solution"]
+            record["ocp"] = _ocp_record(sol, solved["solved_in"])
+            io.write_csv(out / "ocp.csv", _ocp_columns(sol))
+            if "calibration" in solved:
+                cal = solved["calibration"]
+                record["calibration"] = {**cal["summary"], "uncalibrated_ocp": _ocp_record(
+                    cal["nominal"], solved["solved_in"]), "uncalibrated": {}}
+                io.write_csv(out / "ocp_uncalibrated.csv", _ocp_columns(cal["nominal"]))
+                io.write_csv(out / "calibration.csv", cal["recording"])
             if sol.usable:
                 u_star = sol.u
             else:
                 why = (f"IPOPT: {sol.status}" if not sol.success else
                        f"predicted error {sol.delivered_percent_rms_error:.3g} % above "
                        "ocp.acceptable_error_percent")
+                if "calibration" in solved:
+                    why = "after the calibration: " + why
                 record["ocp"]["reason"] = why
         # the rig's protocol after the solve: the process whose solve ends first runs it
         # and leaves it in the cache for the others (it costs as much as a solve)
@@ -334,6 +452,18 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 "percent_rms_error_measured": res.percent_rms_error(True, lead),
                 "max_abs_i_A": float(np.max(np.abs(res["i"]))),
                 "max_abs_u_V": float(np.nanmax(np.abs(res["u"])))}
+        if "calibration" in record and u_star is not None:
+            # what the calibration changed: the uncalibrated input's open-loop run (the
+            # recording, with the noise of the unit that solved) and its hybrid run
+            cal = record["calibration"]
+            if "open_loop" in spec.controllers:
+                cal["uncalibrated"]["open_loop"] = cal["uncalibrated_open_loop"]
+            if "hybrid" in spec.controllers:
+                nominal = solved["calibration"]["nominal"]
+                res = loop.run(np.concatenate([nominal.y[:lead], r]), nominal.u, gains=gains,
+                               controller="hybrid", noise=noise)
+                cal["uncalibrated"]["hybrid"] = res.percent_rms_error(
+                    spec.error_on == "measurement", lead)
         failed = [c for c, v in record["runs"].items() if v["status"] != "done"]
         record["status"] = "failed" if failed else "done"
         if failed:

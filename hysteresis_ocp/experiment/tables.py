@@ -26,6 +26,10 @@ def rows(records: list[dict], spec) -> list[dict]:
         for ctl in spec.controllers:
             run = rec.get("runs", {}).get(ctl, {"status": "failed", "reason": rec.get("reason", "")})
             paper = spec.paper.get(ctl, {}).get(float(rec["frequency_Hz"]))
+            extra = {}
+            if spec.calibration is not None and ctl != "pi":
+                extra["uncalibrated_percent_rms_error"] = _number(
+                    rec.get("calibration", {}).get("uncalibrated", {}).get(ctl))
             out.append({
                 "run": rec["id"], "frequency_Hz": rec["frequency_Hz"], "periods": rec["periods"],
                 "amplitude_m": rec["amplitude_m"], **{k: v for k, v in rec["values"].items()},
@@ -33,7 +37,7 @@ def rows(records: list[dict], spec) -> list[dict]:
                 "percent_rms_error": _number(run.get("percent_rms_error")),
                 "percent_rms_error_true": _number(run.get("percent_rms_error_true")),
                 "paper_percent": float("nan") if paper is None else paper,
-                "reason": run.get("reason", "")})
+                **extra, "reason": run.get("reason", "")})
     return out
 
 
@@ -64,7 +68,8 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
            if "ocp" in r and r["ocp"].get("solved_in", r["id"]) == r["id"]]
     if ocp:
         shared = sum("ocp" in r for r in records) > len(ocp)
-        lines += ["", "Optimal open-loop solves on the design model"
+        lines += ["", "Optimal open-loop solves on the "
+                  + ("calibrated " if spec.calibration is not None else "") + "design model"
                   + (" (runs that differ only in PI gains or plant keys share one):" if shared
                      else ":"), "",
                   "| run | status | iterations | build s | solve s | predicted error % |",
@@ -72,7 +77,43 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
         lines += [f"| {i} | {o['status']} | {o['iterations']} | {o['build_s']:.1f} | "
                   f"{o['solve_s']:.1f} | {_number(o.get('percent_rms_error_predicted')):.2g} |"
                   for i, o in ocp]
+    lines += _calibration_lines(records, spec)
     (folder / f"{name}.md").write_text("\n".join(lines) + "\n")
+
+
+def _calibration_lines(records: list[dict], spec) -> list[str]:
+    """The calibration of each solve (experiment.calibration): the fitted values with
+    their 95 % intervals, and the errors of the uncalibrated input beside the calibrated."""
+    cals = [(r["id"], r["calibration"]) for r in records if "calibration" in r
+            and r.get("ocp", {}).get("solved_in", r["id"]) == r["id"]]
+    if not cals:
+        return []
+    ctls = [c for c in spec.controllers if c != "pi"]
+    names = list(cals[0][1]["params"])
+    how = ("scaled to the plant's open-loop response to the uncalibrated optimal input "
+           "(method output_scale)" if cals[0][1].get("method") == "output_scale" else
+           "fitted to the plant's open-loop response to the uncalibrated optimal input "
+           "(method fit)")
+    lines = ["", "The design calibrated in each case's operating regime (`calibration:`): "
+             + ", ".join(f"`{n}`" for n in names) + f" {how}, then the input solved again "
+             "(docs/experiments.md). Errors in percent, uncalibrated -> calibrated:", "",
+             "| run | " + " | ".join(f"{n.split('.')[-1]} (95 % interval)" for n in names)
+             + " | " + " | ".join(LABELS[c] for c in ctls)
+             + " | fit s | uncalibrated solve: iterations, s |",
+             "|---|" + "---|" * (len(names) + len(ctls) + 2)]
+    for rid, cal in cals:
+        run = next(r for r in records if r["id"] == rid)
+        fitted = [f"{p['value']:.5g} ({_number(p['ci95'][0]):.5g}-{_number(p['ci95'][1]):.5g})"
+                  for p in (cal["params"][n] for n in names)]
+        errs = []
+        for c in ctls:
+            before = _number(cal["uncalibrated"].get(c))
+            after = _number(run.get("runs", {}).get(c, {}).get("percent_rms_error"))
+            errs.append(f"{before:.3g} -> {after:.3g}")
+        o = cal["uncalibrated_ocp"]
+        lines.append(f"| {rid} | " + " | ".join(fitted + errs) + f" | {cal['seconds']:.1f} | "
+                     f"{o['iterations']}, {o['build_s'] + o['solve_s']:.1f} |")
+    return lines
 
 
 def read_record(unit_folder: Path, unit: dict) -> dict | None:
@@ -100,6 +141,20 @@ def read_record(unit_folder: Path, unit: dict) -> dict | None:
             return None
     if not isinstance(rec.get("reason", ""), str):
         return None
+    if "calibration" in rec:           # the calibration's rows of the tables
+        cal = rec["calibration"]
+        if (not isinstance(cal, dict) or not isinstance(cal.get("params"), dict)
+                or not isinstance(cal.get("uncalibrated"), dict)
+                or not isinstance(cal.get("uncalibrated_ocp"), dict)
+                or not number(cal.get("seconds"), False)
+                or not all(number(v) for v in cal["uncalibrated"].values())
+                or not all(isinstance(p, dict) and number(p.get("value"), False)
+                           and isinstance(p.get("ci95"), list) and len(p["ci95"]) == 2
+                           and all(number(x) for x in p["ci95"])
+                           for p in cal["params"].values())
+                or not all(number(cal["uncalibrated_ocp"].get(k), False)
+                           for k in ("iterations", "build_s", "solve_s"))):
+            return None
     if "ocp" in rec:                   # the solve's row of the tables
         ocp = rec["ocp"]
         if (not isinstance(ocp, dict) or not isinstance(ocp.get("status"), str)

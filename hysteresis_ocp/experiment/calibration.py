@@ -1,0 +1,172 @@
+"""Identification in the operating regime: the design model calibrated on the rig's
+response to the design's own optimal input, before the input is solved again.
+
+The paper identified its parameters "for operating regimes used in the control design"
+(Section 3.4): minor loops about the biased operating point the tracking runs at. A
+smoothed kernel on a coarse grid cannot take the sharp loop of a rig everywhere
+(docs/fit.md), so what fits best depends on the drive it is fitted to; fitted to
+symmetric characterization loops, the displacement scale comes out where the tracking
+needs it least (docs/fit.md, "The displacement scale alone"). Here the drive is the one
+the controllers apply: the uncalibrated design's optimal input, played open loop on the
+rig and recorded as a rig records it (measured current and displacement, DAC command).
+Nothing here reads the rig's parameters or a tracking error: only the recording.
+
+Two methods:
+
+* ``output_scale`` (default): the design model, driven by the recorded DAC command, with
+  its force coefficients (a1, a2 of eq. 11) scaled by the least-squares ratio of the
+  recorded displacement to the model's noise-free measurement (plus an offset). The
+  displacement is exactly proportional to that scale (the structure and sensor are
+  linear in the force, which does not act back on the magnetization), so the fit is
+  closed-form and exact on the design model itself, and it sees the whole chain the
+  optimizer uses: amplifier, coil, material, structure, sensor.
+* ``fit``: ``hocp fit``'s least squares (``fit.fit``) of any ``params``, driven by the
+  recorded current. Its model interpolates the current between samples, which biases it
+  at high frequency (on the design model itself: a1 0.3 % high at 700 Hz, 0.7 % at 1 kHz;
+  docs/experiments.md).
+
+Command-line equivalent of ``fit`` (docs/experiments.md, "Calibrated in the operating
+regime"): ``hocp solve`` -> ``hocp simulate --plant RIG --input control.csv`` (or the
+real rig) -> ``hocp fit simulate.csv --params ... --no-voltage`` -> ``hocp solve --config
+fitted.yaml``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..config.schema import ActuatorConfig
+from ..control.closed_loop import ClosedLoopResult
+from ..fit import FitResult, Problem, Recording, fit
+from ..fit.params import with_values
+from ..plant import Actuator
+from ..plant.protocol import prepare
+
+DEFAULT_PARAMS = ("force.a1_N_per_A_m",)
+FORCE_KEYS = ("force.a1_N_per_A_m", "force.a2_N_m2_per_A2")
+Z95 = 1.959963984540054
+
+
+@dataclass
+class ScaleCalibration:
+    """The design's force coefficients scaled to the recording (method ``output_scale``)."""
+
+    design: ActuatorConfig          # the design with the scaled coefficients
+    scale: float                    # recorded / modelled displacement
+    scale_ci95: tuple[float, float]
+    start: dict[str, float]         # the coefficients before
+    offset_m: float
+    residual_rms_m: float
+    samples: int
+    seconds: float
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {k: v * self.scale for k, v in self.start.items()}
+
+    def summary(self) -> dict:
+        """JSON-ready, in the form of ``Calibration.summary``."""
+        lo, hi = self.scale_ci95
+        return {"method": "output_scale", "status": "closed form", "success": True,
+                "evaluations": 1, "seconds": self.seconds, "scale": self.scale,
+                "scale_ci95": [lo, hi],
+                "params": {k: {"start": v, "value": v * self.scale, "ci95": sorted([v * lo, v * hi])}
+                           for k, v in self.start.items()},
+                "recordings": [{"samples": self.samples, "offset_m": self.offset_m,
+                                "displacement_rms_error_m": self.residual_rms_m}]}
+
+
+def modelled_measurement(design: ActuatorConfig, V_dac: np.ndarray,
+                         actuator: Actuator | None = None) -> np.ndarray:
+    """What the design model's sensor chain reports (m, noise-free and unquantized) at
+    t_0..t_N when its DAC is given ``V_dac`` (N values) right after its protocol."""
+    act = actuator or Actuator(design)
+    prep = prepare(act)
+    V = np.asarray(V_dac, float)
+    sim = act.simulate(V, s0=prep.state, noise=np.zeros((2, V.size)), keep_states=True)
+    return np.asarray(act.C_meas @ sim.states[act.layout.z]).ravel()
+
+
+def output_scale(design: ActuatorConfig, run: ClosedLoopResult,
+                 actuator: Actuator | None = None) -> ScaleCalibration:
+    """Method ``output_scale`` on an open-loop run: scale s and offset c minimizing
+    sum_k (s y_model,k + c - y_meas,k)^2 over every sample, the 95 % interval of s from
+    the residual variance, and ``design`` with a1 and a2 multiplied by s."""
+    t0 = time.perf_counter()
+    y_rec = np.asarray(run["y_meas"], float)
+    y_mod = modelled_measurement(design, run["V_dac"][:-1], actuator)
+    A = np.column_stack([y_mod, np.ones_like(y_mod)])
+    (scale, offset), *_ = np.linalg.lstsq(A, y_rec, rcond=None)
+    e = y_rec - A @ np.array([scale, offset])
+    n = y_rec.size
+    centred = y_mod - y_mod.mean()
+    sd = float(np.sqrt((e @ e) / (n - 2) / (centred @ centred)))
+    start = {k: _value(design, k) for k in FORCE_KEYS if _value(design, k) != 0.0}
+    fitted = with_values(design, {k: v * scale for k, v in start.items()},
+                         f"{design.name} (force scaled by {scale:.6g})")
+    return ScaleCalibration(fitted, float(scale), (float(scale - Z95 * sd), float(scale + Z95 * sd)),
+                            start, float(offset), float(np.sqrt(np.mean(e * e))), n,
+                            time.perf_counter() - t0)
+
+
+def _value(cfg: ActuatorConfig, key: str) -> float:
+    section, name = key.split(".")
+    return float(getattr(getattr(cfg, section), name))
+
+
+@dataclass
+class Calibration:
+    """A fit of ``params`` of the design to one open-loop recording on the rig."""
+
+    design: ActuatorConfig          # the design with the fitted values
+    result: FitResult
+    recording: Recording
+
+    @property
+    def values(self) -> dict[str, float]:
+        return dict(zip(self.result.names, self.result.values))
+
+    def summary(self) -> dict:
+        """JSON-ready: per parameter its start, fitted value and 95 % interval; the
+        solver's status, evaluations and time; the recording's misfit."""
+        r = self.result
+        return {"method": "fit", "status": r.status, "success": r.success,
+                "evaluations": r.evaluations,
+                "seconds": r.seconds, "residual_variance": r.residual_variance,
+                "params": {n: {"start": s, "value": v, "ci95": [float(lo), float(hi)]}
+                           for n, s, v, (lo, hi) in zip(r.names, r.start, r.values, r.ci95)},
+                "recordings": r.recordings}
+
+
+def recording_of(run: ClosedLoopResult, name: str = "open_loop") -> Recording:
+    """A closed-loop run as ``hocp fit`` reads a recording: the rig's measured current
+    and displacement (with their noise and quantization) and the DAC command, from the
+    first sample after the magnetization protocol."""
+    return Recording(Path(name), run.t, np.asarray(run["i_meas"], float),
+                     np.asarray(run["y_meas"], float), np.asarray(run["V_dac"][:-1], float),
+                     None, {"current": "i_meas_A", "displacement": "y_meas_m",
+                            "voltage": "V_dac_V"})
+
+
+def recording_columns(run: ClosedLoopResult) -> dict:
+    """The recording's columns as ``hocp fit`` reads them from a CSV (``io.write_csv``)."""
+    return {"t_s": run.t, "V_dac_V": run["V_dac"], "i_meas_A": run["i_meas"],
+            "y_meas_m": run["y_meas"]}
+
+
+def calibrate(design: ActuatorConfig, recording: Recording,
+              params: tuple[str, ...] | list[str] = DEFAULT_PARAMS,
+              use_voltage: bool = False, max_evaluations: int = 60) -> Calibration:
+    """Fit ``params`` (config key paths, ``fit.CATALOGUE``) of ``design`` to ``recording``.
+    ``use_voltage``: also fit the current-voltage relation (``hocp fit`` without
+    ``--no-voltage``). The fit's own status says whether it converged."""
+    problem = Problem(design, list(params), [recording], use_voltage=use_voltage)
+    result = fit(problem, max_evaluations=max_evaluations)
+    return Calibration(result.config, result, recording)
+
+
+__all__ = ["Calibration", "DEFAULT_PARAMS", "ScaleCalibration", "calibrate",
+           "modelled_measurement", "output_scale", "recording_columns", "recording_of"]
