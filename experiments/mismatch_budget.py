@@ -1,19 +1,19 @@
 """What each of the rig's calibration offsets costs the open-loop and hybrid controllers.
 
-Table 3's cases at 500 Hz and up (experiments/table3.yaml: design model oty77-rod.yaml,
+Table 3's cases at 500 Hz and up (experiments/table3_uncalibrated.yaml: design model oty77-rod.yaml,
 rig oty77-rig.yaml, the same PI gains, noise and error measure) are run again with one
 of the rig's parameter offsets set back to the design model's value at a time, then
 with all of them set back (what the sharp kernel, its fine grid, the unreduced rod and
 the noise leave), then with the noise off as well. The optimal input is solved once per
 frequency and shared by every variant, so the rows differ by the rig only; the first row
-is Table 3 itself. ``--experiment`` takes another experiment file's design, gains and
+is uncalibrated Table 3 itself. ``--experiment`` takes another experiment file's design, gains and
 noise instead (its cases from 500 Hz up), e.g. experiments/table3_fine_design.yaml. Each
 run is one unit of the sweep machinery (``experiment.sweep.run_unit``), whose files are
 kept under the output folder (variant<k>/<case>/).
 
-Run:  python experiments/mismatch_budget.py [--experiment experiments/table3.yaml]
+Run:  python experiments/mismatch_budget.py [--experiment experiments/table3_uncalibrated.yaml]
                                             [--out results/mismatch_budget]
-      (3.7 minutes on one core for table3.yaml; prints a Markdown table, writes
+      (3.7 minutes on one core for table3_uncalibrated.yaml; prints a Markdown table, writes
       budget.csv and budget.md)
 """
 from __future__ import annotations
@@ -29,7 +29,7 @@ from hysteresis_ocp.fit.params import get_value
 from hysteresis_ocp.experiment.sweep import Experiment, ExperimentSpec, run_unit
 
 HERE = Path(__file__).resolve().parent
-TABLE3 = HERE / "table3.yaml"
+TABLE3 = HERE / "table3_uncalibrated.yaml"
 RIG = HERE.parent / "configs" / "oty77-rig.yaml"
 FREQS = (500, 700, 1000)
 # the rig's keys that are not calibration offsets: the kernel, its grid, the rod's full
@@ -68,7 +68,7 @@ def main():
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--experiment", default=str(TABLE3),
                    help="the experiment whose design, gains and noise are used (default "
-                        "table3.yaml; e.g. table3_fine_design.yaml)")
+                        "table3_uncalibrated.yaml; e.g. table3_fine_design.yaml)")
     a.add_argument("--out", default="results/mismatch_budget")
     a.add_argument("--force", action="store_true", help="write into a non-empty --out")
     args = a.parse_args()
@@ -80,6 +80,10 @@ def main():
     if (source.parent / base.get("plant", "")).resolve() != RIG.resolve():
         sys.exit(f"mismatch_budget: {source.name}: its plant must be {RIG.name}, whose "
                  "offsets this script sets back")
+    if base.get("calibration") is not None:
+        sys.exit(f"mismatch_budget: {source.name}: has a calibration, which would be fitted "
+                 "to each variant's rig; the rows share one uncalibrated solve (use "
+                 "table3_uncalibrated.yaml)")
     base["cases"] = [c for c in base["cases"] if c["frequency_Hz"] in FREQS]
     base["controllers"] = ["open_loop", "hybrid"]
     offs = offsets()

@@ -17,6 +17,12 @@ design_overrides:
   # own 0.02 V/ppm leaves this rig a gain margin of 1.08
   control: {pi: {K_P_V_per_ppm: 0.0108, integral_time_s: 30.0}}
 controllers: [pi, open_loop, hybrid]
+# the design's displacement scale identified on the rig in each case's operating regime,
+# as the paper identified its parameters "for operating regimes used in the control
+# design" (Section 3.4): the force coefficients scaled to the rig's open-loop response to
+# the uncalibrated optimal input, then the input is solved again (docs/experiments.md,
+# "Calibrated in the operating regime"); the tables give the uncalibrated errors beside
+calibration: {method: output_scale}
 reference: {amplitude_m: 30.0e-6, periods: 4.25}
 cases:
   - {frequency_Hz: 100}
