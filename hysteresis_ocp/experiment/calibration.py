@@ -41,7 +41,7 @@ import numpy as np
 from ..config.schema import ActuatorConfig
 from ..control.closed_loop import ClosedLoopResult
 from ..fit import FitResult, Problem, Recording, fit
-from ..fit.params import with_values
+from ..fit.params import get_value, with_values
 from ..plant import Actuator
 from ..plant.protocol import prepare
 
@@ -104,17 +104,15 @@ def output_scale(design: ActuatorConfig, run: ClosedLoopResult,
     n = y_rec.size
     centred = y_mod - y_mod.mean()
     sd = float(np.sqrt((e @ e) / (n - 2) / (centred @ centred)))
-    start = {k: _value(design, k) for k in FORCE_KEYS if _value(design, k) != 0.0}
+    if not (np.isfinite(scale) and scale > 0 and np.isfinite(sd)):
+        raise RuntimeError(f"calibration: the recorded displacement does not follow the "
+                           f"design's (least-squares scale {scale:.3g}); no calibration")
+    start = {k: get_value(design, k) for k in FORCE_KEYS if get_value(design, k) != 0.0}
     fitted = with_values(design, {k: v * scale for k, v in start.items()},
                          f"{design.name} (force scaled by {scale:.6g})")
     return ScaleCalibration(fitted, float(scale), (float(scale - Z95 * sd), float(scale + Z95 * sd)),
                             start, float(offset), float(np.sqrt(np.mean(e * e))), n,
                             time.perf_counter() - t0)
-
-
-def _value(cfg: ActuatorConfig, key: str) -> float:
-    section, name = key.split(".")
-    return float(getattr(getattr(cfg, section), name))
 
 
 @dataclass
