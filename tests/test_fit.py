@@ -5,6 +5,7 @@ errors for unusable data, and a fitted config that every command can load.
 Small grid (4 x 8), short recordings, the default two substeps (with a voltage the fit
 model solves the field inside each sample from the flux balance, as the plant does, and
 is the plant given the current; without one it interpolates)."""
+import json
 from pathlib import Path
 
 import numpy as np
@@ -245,3 +246,38 @@ def test_cli_writes_a_config_every_command_loads(cli_case):
                  "force.a1_N_per_A_m", "--out", "short.yaml", "--max-evaluations", "1", cwd=d)
     assert short.returncode == 1 and "before converging" in short.stderr
     assert "NOT CONVERGED" in (d / "short.yaml").read_text()
+
+
+def test_cli_scale_recovers_a_force_coefficient_30_percent_off(cli_case):
+    """hocp fit --scale: the start's a1 is 85 against the recording plant's 65.4, nothing
+    else differs, so the closed-form scale is 65.4 / 85 (within the noise and the ADC's
+    quantization), the interval holds it, and the written config says how it was made."""
+    d = cli_case
+    proc = hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--scale",
+                "--out", "scaled.yaml", cwd=d)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((d / "scaled-report/report.json").read_text())
+    truth = 65.4 / 85.0
+    assert report["scale"] == pytest.approx(truth, rel=1e-3)
+    assert report["ci95"][0] <= truth <= report["ci95"][1]
+    scaled = load_config(d / "scaled.yaml")
+    assert scaled.force.a1_N_per_A_m == pytest.approx(85.0 * report["scale"])
+    assert (d / "scaled.yaml").read_text().startswith("# Fitted by hocp fit --scale from start.yaml")
+    assert f"scale {report['scale']:.6g}" in proc.stdout
+    # replaced only with --force; refused without a DAC column or with the fit's options
+    assert_clean_error(hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--scale",
+                            "--out", "scaled.yaml", cwd=d), "scaled.yaml", "--force")
+    assert_clean_error(hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--scale",
+                            "--skip-s", "0.001", "--out", "s2.yaml", cwd=d),
+                       "--skip-s", "not with --scale")
+    rows = (d / "rec/simulate.csv").read_text().splitlines()
+    cols = rows[0].split(",")
+    keep = [j for j, c in enumerate(cols) if c != "V_dac_V"]
+    (d / "nodac.csv").write_text("\n".join(",".join(r.split(",")[j] for j in keep)
+                                           for r in rows) + "\n")
+    assert_clean_error(hocp("fit", "nodac.csv", "--config", "start.yaml", "--scale",
+                            "--out", "s3.yaml", cwd=d), "nodac.csv", "V_dac_V")
+    assert_clean_error(hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--scale",
+                            "--params", "force.a1_N_per_A_m", "--out", "s4.yaml", cwd=d),
+                       "--scale", "--params")
+    assert not any((d / n).exists() for n in ("s2.yaml", "s3.yaml", "s4.yaml"))

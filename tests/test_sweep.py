@@ -284,7 +284,7 @@ def test_the_displacement_is_exactly_proportional_to_the_force_scale():
     import numpy as np
     from hysteresis_ocp.config import load_config
     from hysteresis_ocp.config.loader import override_config
-    from hysteresis_ocp.experiment.calibration import modelled_measurement
+    from hysteresis_ocp.fit.scale import modelled_measurement
     cfg = override_config(load_config("oty77.yaml"), [
         "material.grid={n_coercive: 2, n_interaction: 8}", "protocol.magnetization=null",
         "numerics.substeps=1", "force.a2_N_m2_per_A2=1.0e-9"])

@@ -13,11 +13,10 @@ Nothing here reads the rig's parameters or a tracking error: only the recording.
 
 Two methods:
 
-* ``output_scale`` (default): the design model, driven by the recorded DAC command, with
-  its force coefficients (a1, a2 of eq. 11) scaled by the least-squares ratio of the
-  recorded displacement to the model's noise-free measurement (plus an offset). The
-  displacement is exactly proportional to that scale (the structure and sensor are
-  linear in the force, which does not act back on the magnetization), so the fit is
+* ``output_scale`` (default; ``fit.scale``): the design model, driven by the recorded DAC
+  command, with its force coefficients (a1, a2 of eq. 11) scaled by the least-squares
+  ratio of the recorded displacement to the model's noise-free measurement (plus an
+  offset). The displacement is exactly proportional to that scale, so the fit is
   closed-form and exact on the design model itself, and it sees the whole chain the
   optimizer uses: amplifier, coil, material, structure, sensor.
 * ``fit``: ``hocp fit``'s least squares (``fit.fit``) of any ``params``, driven by the
@@ -25,14 +24,13 @@ Two methods:
   at high frequency (on the design model itself: a1 0.3 % high at 700 Hz, 0.7 % at 1 kHz;
   docs/experiments.md).
 
-Command-line equivalent of ``fit`` (docs/experiments.md, "Calibrated in the operating
-regime"): ``hocp solve`` -> ``hocp simulate --plant RIG --input control.csv`` (or the
-real rig) -> ``hocp fit simulate.csv --params ... --no-voltage`` -> ``hocp solve --config
-fitted.yaml``.
+Command-line equivalent (docs/experiments.md, "Calibrated in the operating regime"):
+``hocp solve`` -> ``hocp simulate --plant RIG --input control.csv`` (or the real rig)
+-> ``hocp fit simulate.csv --scale`` (``output_scale``) or ``--params ... --no-voltage``
+(``fit``) -> ``hocp solve --config fitted.yaml``.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,78 +39,43 @@ import numpy as np
 from ..config.schema import ActuatorConfig
 from ..control.closed_loop import ClosedLoopResult
 from ..fit import FitResult, Problem, Recording, fit
-from ..fit.params import get_value, with_values
+from ..fit.scale import ScaleFit, fit_scale
 from ..plant import Actuator
-from ..plant.protocol import prepare
 
 DEFAULT_PARAMS = ("force.a1_N_per_A_m",)
-FORCE_KEYS = ("force.a1_N_per_A_m", "force.a2_N_m2_per_A2")
-Z95 = 1.959963984540054
-
-
 @dataclass
 class ScaleCalibration:
-    """The design's force coefficients scaled to the recording (method ``output_scale``)."""
+    """The design's force coefficients scaled to the recording (method ``output_scale``,
+    ``fit.scale``)."""
 
     design: ActuatorConfig          # the design with the scaled coefficients
-    scale: float                    # recorded / modelled displacement
-    scale_ci95: tuple[float, float]
-    start: dict[str, float]         # the coefficients before
-    offset_m: float
-    residual_rms_m: float
-    samples: int
-    seconds: float
+    result: ScaleFit
 
     @property
     def values(self) -> dict[str, float]:
-        return {k: v * self.scale for k, v in self.start.items()}
+        return self.result.values
 
     def summary(self) -> dict:
         """JSON-ready, in the form of ``Calibration.summary``."""
-        lo, hi = self.scale_ci95
+        r = self.result
+        lo, hi = r.ci95
         return {"method": "output_scale", "status": "closed form", "success": True,
-                "evaluations": 1, "seconds": self.seconds, "scale": self.scale,
+                "evaluations": 1, "seconds": r.seconds, "scale": r.scale,
                 "scale_ci95": [lo, hi],
-                "params": {k: {"start": v, "value": v * self.scale, "ci95": sorted([v * lo, v * hi])}
-                           for k, v in self.start.items()},
-                "recordings": [{"samples": self.samples, "offset_m": self.offset_m,
-                                "displacement_rms_error_m": self.residual_rms_m}]}
-
-
-def modelled_measurement(design: ActuatorConfig, V_dac: np.ndarray,
-                         actuator: Actuator | None = None) -> np.ndarray:
-    """What the design model's sensor chain reports (m, noise-free and unquantized) at
-    t_0..t_N when its DAC is given ``V_dac`` (N values) right after its protocol."""
-    act = actuator or Actuator(design)
-    prep = prepare(act)
-    V = np.asarray(V_dac, float)
-    sim = act.simulate(V, s0=prep.state, noise=np.zeros((2, V.size)), keep_states=True)
-    return np.asarray(act.C_meas @ sim.states[act.layout.z]).ravel()
+                "params": {k: {"start": v, "value": v * r.scale, "ci95": sorted([v * lo, v * hi])}
+                           for k, v in r.start.items()},
+                "recordings": [{"samples": r.samples[0], "offset_m": r.offsets_m[0],
+                                "displacement_rms_error_m": r.rms_error_m[0]}]}
 
 
 def output_scale(design: ActuatorConfig, run: ClosedLoopResult,
                  actuator: Actuator | None = None) -> ScaleCalibration:
-    """Method ``output_scale`` on an open-loop run: scale s and offset c minimizing
-    sum_k (s y_model,k + c - y_meas,k)^2 over every sample, the 95 % interval of s from
-    the residual variance, and ``design`` with a1 and a2 multiplied by s."""
-    t0 = time.perf_counter()
-    y_rec = np.asarray(run["y_meas"], float)
-    y_mod = modelled_measurement(design, run["V_dac"][:-1], actuator)
-    A = np.column_stack([y_mod, np.ones_like(y_mod)])
-    (scale, offset), *_ = np.linalg.lstsq(A, y_rec, rcond=None)
-    e = y_rec - A @ np.array([scale, offset])
-    n = y_rec.size
-    centred = y_mod - y_mod.mean()
-    sd = float(np.sqrt((e @ e) / (n - 2) / (centred @ centred)))
-    if not (np.isfinite(scale) and scale > 0 and np.isfinite(sd)):
-        raise RuntimeError(f"calibration: the recorded displacement does not follow the "
-                           f"design's (least-squares scale {scale:.3g}); no calibration")
-    start = {k: get_value(design, k) for k in FORCE_KEYS if get_value(design, k) != 0.0}
-    fitted = with_values(design, {k: v * scale for k, v in start.items()},
-                         f"{design.name} (force scaled by {scale:.6g})")
-    return ScaleCalibration(fitted, float(scale), (float(scale - Z95 * sd), float(scale + Z95 * sd)),
-                            start, float(offset), float(np.sqrt(np.mean(e * e))), n,
-                            time.perf_counter() - t0)
+    """Method ``output_scale`` on an open-loop run (``fit.scale.fit_scale`` on its DAC
+    command and measured displacement): ``design`` with a1 and a2 multiplied by the
+    least-squares scale."""
+    r = fit_scale(design, [(run["V_dac"][:-1], run["y_meas"])], actuator,
+                  f"{design.name} (force scaled to the rig)")
+    return ScaleCalibration(r.config, r)
 
 
 @dataclass
@@ -166,5 +129,5 @@ def calibrate(design: ActuatorConfig, recording: Recording,
     return Calibration(result.config, result, recording)
 
 
-__all__ = ["Calibration", "DEFAULT_PARAMS", "ScaleCalibration", "calibrate",
-           "modelled_measurement", "output_scale", "recording_columns", "recording_of"]
+__all__ = ["Calibration", "DEFAULT_PARAMS", "ScaleCalibration", "calibrate", "output_scale",
+           "recording_columns", "recording_of"]

@@ -125,8 +125,14 @@ def write_config(path: Path, r: FitResult, header: str) -> None:
     header says whether the fit converged, since other commands load the file as it is."""
     verdict = (f"solver: {r.status} (converged)" if r.success else
                f"solver: {r.status}: NOT CONVERGED, these values are not a calibration")
+    write_config_data(path, r.config, header, verdict)
+
+
+def write_config_data(path: Path, cfg, header: str, verdict: str) -> None:
+    """``cfg`` as YAML under a comment header (its first line names the command, so that
+    hocp fit --force replaces only its own files), replacing path atomically."""
     text = "".join(f"# {line}\n" for line in [*header.splitlines(), verdict])
-    data = r.config.model_dump()
+    data = cfg.model_dump()
     # the start config's description would claim its own provenance for these values
     data["description"] = " ".join(header.split()) + f" ({verdict})"
     text += yaml.safe_dump(data, sort_keys=False, default_flow_style=None)

@@ -1,0 +1,97 @@
+"""The force scale of a config fitted to recordings in closed form (``hocp fit --scale``).
+
+The config's own plant (DAC, amplifier, coil, material, rod, sensor) is driven by each
+recording's DAC command after its magnetization protocol, and its noise-free, unquantized
+measurement y_m is fitted to the recorded displacement by linear least squares,
+y_rec = s y_m + c_j, one offset c_j per recording and one scale s for all; the force
+coefficients a1 and a2 of eq. (11) are then multiplied by s. The displacement is exactly
+proportional to them (the structure and the sensor are linear in the force, which does
+not act back on the magnetization; tests/test_sweep.py checks it against the
+simulation), so s is the exact least-squares estimate of the config's force scale, and
+1 on data the config itself produced. Unlike ``fit.estimate`` (driven by the recorded
+current, interpolated between samples), it needs the DAC command, and it fits nothing
+but this scale.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config.schema import ActuatorConfig
+from ..errors import InputError
+from ..plant import Actuator
+from ..plant.protocol import prepare
+from .params import get_value, with_values
+
+FORCE_KEYS = ("force.a1_N_per_A_m", "force.a2_N_m2_per_A2")
+Z95 = 1.959963984540054
+
+
+@dataclass
+class ScaleFit:
+    """What ``fit_scale`` found: the scale with its 95 % interval, the scaled config."""
+
+    scale: float
+    ci95: tuple[float, float]
+    start: dict[str, float]         # the force coefficients before (non-zero ones)
+    offsets_m: list[float]
+    rms_error_m: list[float]        # per recording, after the fit
+    samples: list[int]
+    seconds: float
+    config: ActuatorConfig = field(repr=False, default=None)
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {k: v * self.scale for k, v in self.start.items()}
+
+
+def modelled_measurement(cfg: ActuatorConfig, V_dac: np.ndarray,
+                         actuator: Actuator | None = None) -> np.ndarray:
+    """What the config's sensor chain reports (m, noise-free and unquantized) at
+    t_0..t_N when its DAC is given ``V_dac`` (N values) right after its protocol."""
+    act = actuator or Actuator(cfg)
+    prep = prepare(act)
+    V = np.asarray(V_dac, float)
+    sim = act.simulate(V, s0=prep.state, noise=np.zeros((2, V.size)), keep_states=True)
+    return np.asarray(act.C_meas @ sim.states[act.layout.z]).ravel()
+
+
+def fit_scale(cfg: ActuatorConfig, drives: list[tuple[np.ndarray, np.ndarray]],
+              actuator: Actuator | None = None, source: str = "<scale fit>") -> ScaleFit:
+    """``drives``: (V_dac with N values, recorded displacement with N + 1) per recording.
+    The 95 % interval is +-1.96 standard deviations from the residual variance (the
+    residuals hold the model's misfit, not only noise: a floor, not a guarantee)."""
+    t0 = time.perf_counter()
+    models, recs = [], []
+    for V, y in drives:
+        y = np.asarray(y, float)
+        if y.size != np.asarray(V).size + 1:
+            raise InputError(f"{y.size} displacement samples for {np.asarray(V).size} DAC "
+                             "values (needs one more)")
+        models.append(modelled_measurement(cfg, V, actuator))
+        recs.append(y)
+    # one scale, one offset per recording: centre each recording, then a single slope
+    mc = [m - m.mean() for m in models]
+    yc = [y - y.mean() for y in recs]
+    den = float(sum(m @ m for m in mc))
+    if not den > 0:
+        raise InputError("the model's displacement does not vary under these DAC commands; "
+                         "no scale to fit")
+    scale = float(sum(m @ y for m, y in zip(mc, yc)) / den)
+    res = [y - scale * m for m, y in zip(mc, yc)]
+    dof = sum(r.size for r in res) - 1 - len(res)
+    sd = float(np.sqrt(sum(r @ r for r in res) / max(dof, 1) / den))
+    if not (np.isfinite(scale) and scale > 0 and np.isfinite(sd)):
+        raise InputError(f"the recorded displacement does not follow the model's "
+                         f"(least-squares scale {scale:.3g}); no calibration")
+    start = {k: get_value(cfg, k) for k in FORCE_KEYS if get_value(cfg, k) != 0.0}
+    fitted = with_values(cfg, {k: v * scale for k, v in start.items()}, source)
+    offsets = [float(y.mean() - scale * m.mean()) for m, y in zip(models, recs)]
+    return ScaleFit(scale, (scale - Z95 * sd, scale + Z95 * sd), start, offsets,
+                    [float(np.sqrt(np.mean(r * r))) for r in res], [r.size for r in res],
+                    time.perf_counter() - t0, fitted)
+
+
+__all__ = ["FORCE_KEYS", "ScaleFit", "fit_scale", "modelled_measurement"]
