@@ -349,3 +349,23 @@ def test_a_calibration_needs_the_optimal_input(tmp_path):
     exp.write_text(exp.read_text().replace("[pi, open_loop, hybrid]", "[pi]"))
     assert_clean_error(hocp("run", str(exp), "--out", str(tmp_path / "res")),
                        "calibration", "open_loop or hybrid")
+
+
+def test_with_a_calibration_plant_keys_get_their_own_solve_and_gains_still_share(tmp_path):
+    """The calibrated solve is fitted to the plant's response: cases that differ in a
+    plant key solve separately, cases that differ only in PI gains share one."""
+    sweep = ("sweep:\n  design.control.pi.K_P_V_per_ppm: [0.005, 0.02]\n"
+             "  plant.force.a1_N_per_A_m: [65.4, 67.362]\n")
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 1000}]", extra=SCALE + sweep)
+    out = tmp_path / "res"
+    assert hocp("run", str(exp), "--out", str(out), "--quiet", "--jobs", "2").returncode == 0
+    units = {(k, a): json.loads((out / "runs" / f"1000Hz_K_P_V_per_ppm={k}_a1_N_per_A_m={a}"
+                                 / "unit.json").read_text())
+             for k in (0.005, 0.02) for a in (65.4, 67.362)}
+    for a in (65.4, 67.362):
+        first, second = units[0.005, a], units[0.02, a]
+        assert first["ocp"]["solved_in"] == second["ocp"]["solved_in"]
+        assert first["calibration"]["scale"] == second["calibration"]["scale"]
+    assert units[0.005, 65.4]["ocp"]["solved_in"] != units[0.005, 67.362]["ocp"]["solved_in"]
+    assert units[0.005, 65.4]["calibration"]["scale"] == pytest.approx(1.0, abs=2e-3)
+    assert units[0.005, 67.362]["calibration"]["scale"] == pytest.approx(1.03, rel=2e-3)
