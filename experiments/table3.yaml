@@ -7,7 +7,8 @@ description: >
   distributed rod, sharp Table-1 kernel on a 24x96 grid, calibration offsets, sensor
   noise); the optimal input is solved on the design model oty77-rod.yaml (smoothed kernel,
   8x32 grid) to track the measured displacement, on which the errors are taken, as the
-  paper's were.
+  paper's were; per case the design's force scale is then calibrated on the rig's
+  open-loop response to that input, and the input solved again.
 design: ../configs/oty77-rod.yaml
 plant: ../configs/oty77-rig.yaml
 design_overrides:
@@ -22,6 +23,7 @@ controllers: [pi, open_loop, hybrid]
 # design" (Section 3.4): the force coefficients scaled to the rig's open-loop response to
 # the uncalibrated optimal input, then the input is solved again (docs/experiments.md,
 # "Calibrated in the operating regime"); the tables give the uncalibrated errors beside
+# the calibrated ones
 calibration: {method: output_scale}
 reference: {amplitude_m: 30.0e-6, periods: 4.25}
 cases:
