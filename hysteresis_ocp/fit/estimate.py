@@ -6,8 +6,7 @@ with a voltage, the flux-balance voltage residual of every interval, each channe
 divided by its noise level. The noise levels are estimated from the fit itself: a first
 solve with nominal levels, then the residual RMS of each channel of each recording, then
 a second solve from there (so a channel's weight is its measured precision, and the
-residual variance estimate is about 1; with one channel only, the re-estimate is a
-common factor and the second solve is skipped). Solver: scipy's trust-region reflective
+residual variance estimate is about 1). Solver: scipy's trust-region reflective
 Gauss-Newton (``least_squares``, method 'trf') on the bounded fit coordinates of
 ``params``, with the exact model Jacobian.
 
@@ -88,12 +87,6 @@ class Problem:
                              "one offset per recording): give longer recordings")
         self._cache = None
         self.evaluations = 0
-
-    @property
-    def n_channels(self) -> int:
-        """Residual channels with their own noise level: a displacement per recording,
-        and a voltage per recording fitted with one."""
-        return sum(1 + (r.mask_V is not None) for r in self.recs)
 
     @property
     def n_residuals(self) -> int:
@@ -231,10 +224,6 @@ def fit(problem: Problem, max_evaluations: int = 60, progress=None) -> FitResult
         if progress:
             progress(stage, sol)
         problem.reestimate_noise(q)
-        if problem.n_channels == 1:
-            # one channel: the re-estimate scales every residual by one factor, which
-            # moves no minimum; the statistics below use the estimated level all the same
-            break
     return statistics(problem, q, sol.message, bool(sol.success), time.perf_counter() - t0)
 
 
