@@ -32,7 +32,7 @@ PAPER = [(100, 4.25), (200, 4.25), (300, 4.25), (500, 4.25), (700, 4.25), (1000,
 
 def row(label, N, r, ms=None):
     """One result; ``ms`` (the transcription) gives the NLP size, absent for windows."""
-    size = f"{ms.w0.size:7d}" if ms is not None else f"{'windows':>7s}"
+    size = f"{ms.lbw.size:7d}" if ms is not None else f"{'windows':>7s}"
     print(f"{label:>22s} {N:6d} {size} {r.build_s:7.1f} {r.solve_s:8.1f} "
           f"{r.iterations:5d} {1e3 * r.solve_s / max(r.iterations, 1):8.0f} "
           f"{r.percent_rms_error:9.2e}  {r.status}", flush=True)

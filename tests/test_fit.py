@@ -281,3 +281,18 @@ def test_cli_scale_recovers_a_force_coefficient_30_percent_off(cli_case):
                             "--params", "force.a1_N_per_A_m", "--out", "s4.yaml", cwd=d),
                        "--scale", "--params")
     assert not any((d / n).exists() for n in ("s2.yaml", "s3.yaml", "s4.yaml"))
+
+
+def test_cli_scale_refuses_a_recording_the_model_does_not_explain(cli_case):
+    d = cli_case
+    rows = (d / "rec/simulate.csv").read_text().splitlines()
+    j = rows[0].split(",").index("y_meas_m")
+    out = [rows[0]]
+    for k, r in enumerate(rows[1:]):    # a disturbance three times the stroke, not the drive's
+        cells = r.split(",")
+        cells[j] = f"{float(cells[j]) + 2e-4 * np.sin(2 * np.pi * 0.1234 * k):.9e}"
+        out.append(",".join(cells))
+    (d / "noise.csv").write_text("\n".join(out) + "\n")
+    assert_clean_error(hocp("fit", "noise.csv", "--config", "start.yaml", "--scale",
+                            "--out", "n.yaml", cwd=d), "explains", "no calibration")
+    assert not (d / "n.yaml").exists()

@@ -369,3 +369,25 @@ def test_with_a_calibration_plant_keys_get_their_own_solve_and_gains_still_share
     assert units[0.005, 65.4]["ocp"]["solved_in"] != units[0.005, 67.362]["ocp"]["solved_in"]
     assert units[0.005, 65.4]["calibration"]["scale"] == pytest.approx(1.0, abs=2e-3)
     assert units[0.005, 67.362]["calibration"]["scale"] == pytest.approx(1.03, rel=2e-3)
+
+
+def test_a_resumed_calibrated_case_gets_the_numbers_of_an_uninterrupted_run(tmp_path):
+    """The recording is made with the noise of the group's first case, so a case of the
+    group that runs alone on a resumed sweep calibrates and solves exactly as before."""
+    sweep = "sweep:\n  design.control.pi.K_P_V_per_ppm: [0.005, 0.02]\n"
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 1000}]", extra=SCALE + sweep)
+    _plant_a1 = exp.read_text().replace("plant_overrides:\n",
+                                        "plant_overrides:\n  force: {a1_N_per_A_m: 67.362}\n")
+    exp.write_text(_plant_a1)
+    out = tmp_path / "res"
+    assert hocp("run", str(exp), "--out", str(out), "--quiet").returncode == 0
+    first = table(out)
+    second = out / "runs/1000Hz_K_P_V_per_ppm=0.02/unit.json"
+    scale = json.loads(second.read_text())["calibration"]["scale"]
+    second.unlink()
+    again = hocp("run", str(exp), "--out", str(out))
+    assert again.returncode == 0 and "1 of 2 cases already finished" in again.stdout
+    rec = json.loads(second.read_text())
+    assert rec["ocp"]["solved_in"] == "1000Hz_K_P_V_per_ppm=0.02"   # it solved alone...
+    assert rec["calibration"]["scale"] == scale                     # ...on the same recording
+    assert table(out) == first

@@ -71,6 +71,8 @@ def run(args) -> int:
         print(f"{skipped} of {len(exp.units)} cases already finished in {folder}; running the rest")
     # one job per group of cases sharing a solve; longest first (samples ~ periods /
     # frequency), so that the pool ends together
+    for u in todo:          # a calibration's recording noise: the group's, not the runner's
+        u["leader"] = exp.group_leader(u["id"])
     groups = exp.groups(todo)
     groups.sort(key=lambda g: -g[0]["periods"] / g[0]["frequency_Hz"])
     spec_data = exp.spec.model_dump()

@@ -173,7 +173,7 @@ def run(args) -> int:
             out = solve_with_continuation(cfg, args.freq, amplitude, args.periods, progress,
                                           route, window_progress)
         r, stages, problem = out.result, out.stages, out.problem
-        n_variables = out.transcription.w0.size if out.transcription else None
+        n_variables = out.transcription.lbw.size if out.transcription else None
     solver = "L-BFGS-B" if indirect else "IPOPT"
     failed = "did not succeed" if indirect else "did not converge"   # indirect: or left a bound
     with folder as d:

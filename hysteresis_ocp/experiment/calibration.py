@@ -61,7 +61,7 @@ class ScaleCalibration:
         lo, hi = r.ci95
         return {"method": "output_scale", "status": "closed form", "success": True,
                 "evaluations": 1, "seconds": r.seconds, "scale": r.scale,
-                "scale_ci95": [lo, hi],
+                "scale_ci95": [lo, hi], "r2": r.r2,
                 "params": {k: {"start": v, "value": v * r.scale, "ci95": sorted([v * lo, v * hi])}
                            for k, v in r.start.items()},
                 "recordings": [{"samples": r.samples[0], "offset_m": r.offsets_m[0],
@@ -69,12 +69,12 @@ class ScaleCalibration:
 
 
 def output_scale(design: ActuatorConfig, run: ClosedLoopResult,
-                 actuator: Actuator | None = None) -> ScaleCalibration:
+                 actuator: Actuator | None = None, state0=None) -> ScaleCalibration:
     """Method ``output_scale`` on an open-loop run (``fit.scale.fit_scale`` on its DAC
     command and measured displacement): ``design`` with a1 and a2 multiplied by the
-    least-squares scale."""
+    least-squares scale. ``state0``: the design's state after its protocol, if known."""
     r = fit_scale(design, [(run["V_dac"][:-1], run["y_meas"])], actuator,
-                  f"{design.name} (force scaled to the rig)")
+                  f"{design.name} (force scaled to the rig)", state0)
     return ScaleCalibration(r.config, r)
 
 

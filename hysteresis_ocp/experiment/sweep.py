@@ -83,7 +83,7 @@ class CalibrationSpec(_Spec):
                                  "least-squares pass")
     hessian: Literal["gauss-newton", "exact"] = Field(
         "exact", description="Hessian of the solve on the fitted design, warm from the "
-        "uncalibrated optimum: exact (Newton near a solution: 4-7 iterations on Table 3's "
+        "uncalibrated optimum: exact (Newton near a solution: 4-5 iterations on Table 3's "
         "cases, where Gauss-Newton took 5-21) or the design's ocp.hessian")
 
     @model_validator(mode="after")
@@ -218,6 +218,13 @@ class Experiment:
                            for u, d in zip(exp.units, dumps)}
         return exp
 
+    def group_leader(self, unit_id: str) -> str:
+        """The first unit, in the experiment's order, that shares this unit's solve
+        (``hocp run`` passes it to the workers as ``unit["leader"]``: a calibration
+        records with its noise, whichever unit of the group runs first)."""
+        key = self._solve_keys[unit_id]
+        return next(u["id"] for u in self.units if self._solve_keys[u["id"]] == key)
+
     def groups(self, units: list[dict]) -> list[list[dict]]:
         """``units`` split into groups that share one optimal solve, in their order."""
         out: dict[str, list[dict]] = {}
@@ -315,6 +322,14 @@ def _once(shared: dict, key: str, build):
     return shared[key]
 
 
+def _unit_noise(plant: ActuatorConfig, spec, unit_id: str, n: int) -> np.ndarray:
+    """A unit's ADC noise (V, (2, n)): seeded by the plant's and the experiment's seeds
+    and the unit's name, so that it does not depend on the order units run in."""
+    seed = [plant.rig.noise.seed, spec.noise_seed,
+            int(hashlib.sha256(unit_id.encode()).hexdigest()[:8], 16)]
+    return sensor_noise(plant.rig.noise, n, np.random.default_rng(seed))
+
+
 def _ocp_record(sol, solved_in: str) -> dict:
     """A solve's row of the tables (``unit.json``'s ``ocp``)."""
     return {"status": sol.status, "success": sol.success,
@@ -346,9 +361,10 @@ def _solve_design(design: ActuatorConfig, problem, unit: dict, warm=None):
 
 def _solve(design: ActuatorConfig, problem, unit: dict, loop: ClosedLoop, spec, noise) -> dict:
     """A group's optimal solve: {"solution", "solved_in"}, and with ``spec.calibration``
-    the uncalibrated solve, the rig's open-loop run of it (with the unit's ``noise``: it
-    is the uncalibrated open-loop run, and the recording), the fit, and the solve on the
-    fitted design ({"calibration": ...})."""
+    the uncalibrated solve, the rig's open-loop run of it (the recording, with ``noise``:
+    the group's first unit's, so that it is that unit's uncalibrated open-loop run and the
+    same whichever unit of the group solves, as on a resumed sweep), the calibration,
+    and the solve on the calibrated design ({"calibration": ...})."""
     sol, ms = _solve_design(design, problem, unit)
     out = {"solution": sol, "solved_in": unit["id"]}
     c = spec.calibration
@@ -358,7 +374,7 @@ def _solve(design: ActuatorConfig, problem, unit: dict, loop: ClosedLoop, spec, 
     run = loop.run(np.concatenate([sol.y[:lead], problem.reference]), sol.u,
                    controller="open_loop", noise=noise)
     if c.method == "output_scale":
-        cal = output_scale(design, run, problem.actuator)
+        cal = output_scale(design, run, problem.actuator, problem.prepared.state)
     else:
         cal = calibrate(design, recording_of(run, f"{unit['id']} open loop"), c.fit_params,
                         use_voltage=c.voltage, max_evaluations=c.max_evaluations)
@@ -399,15 +415,14 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
             actuator=_cached("design" + _config_key(design), lambda: Actuator(design))))
         lead, r = problem.lead_in, problem.reference
         n = problem.N
-        seed = [plant.rig.noise.seed, spec.noise_seed,
-                int(hashlib.sha256(unit["id"].encode()).hexdigest()[:8], 16)]
-        noise = sensor_noise(plant.rig.noise, n, np.random.default_rng(seed))
+        noise = _unit_noise(plant, spec, unit["id"], n)
         gains = PIGains.from_config(design)
         needs_ocp = any(c != "pi" for c in spec.controllers)
         u_star = None
         if needs_ocp:
             solved = _once(shared, "solution", lambda: _solve(
-                design, problem, unit, loop, spec, noise))
+                design, problem, unit, loop, spec,
+                _unit_noise(plant, spec, unit.get("leader", unit["id"]), n)))
             sol = solved["solution"]
             record["ocp"] = _ocp_record(sol, solved["solved_in"])
             io.write_csv(out / "ocp.csv", _ocp_columns(sol))

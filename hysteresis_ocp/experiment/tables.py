@@ -89,7 +89,7 @@ def _calibration_lines(records: list[dict], spec) -> list[str]:
     if not cals:
         return []
     ctls = [c for c in spec.controllers if c != "pi"]
-    names = list(cals[0][1]["params"])
+    names = list(dict.fromkeys(n for _, cal in cals for n in cal["params"]))
     how = ("scaled to the plant's open-loop response to the uncalibrated optimal input "
            "(method output_scale)" if cals[0][1].get("method") == "output_scale" else
            "fitted to the plant's open-loop response to the uncalibrated optimal input "
@@ -104,7 +104,7 @@ def _calibration_lines(records: list[dict], spec) -> list[str]:
     for rid, cal in cals:
         run = next(r for r in records if r["id"] == rid)
         fitted = [f"{p['value']:.5g} ({_number(p['ci95'][0]):.5g}-{_number(p['ci95'][1]):.5g})"
-                  for p in (cal["params"][n] for n in names)]
+                  if p else "" for p in (cal["params"].get(n) for n in names)]
         errs = []
         for c in ctls:
             before = _number(cal["uncalibrated"].get(c))

@@ -40,6 +40,7 @@ class ScaleFit:
     rms_error_m: list[float]        # per recording, after the fit
     samples: list[int]
     seconds: float
+    r2: float                       # share of the recordings' variance the scaled model explains
     config: ActuatorConfig = field(repr=False, default=None)
 
     @property
@@ -48,21 +49,28 @@ class ScaleFit:
 
 
 def modelled_measurement(cfg: ActuatorConfig, V_dac: np.ndarray,
-                         actuator: Actuator | None = None) -> np.ndarray:
+                         actuator: Actuator | None = None, state0=None) -> np.ndarray:
     """What the config's sensor chain reports (m, noise-free and unquantized) at
-    t_0..t_N when its DAC is given ``V_dac`` (N values) right after its protocol."""
+    t_0..t_N when its DAC is given ``V_dac`` (N values) right after its protocol
+    (``state0``: the state after it, if already computed)."""
     act = actuator or Actuator(cfg)
-    prep = prepare(act)
+    s0 = prepare(act).state if state0 is None else np.asarray(state0, float)
     V = np.asarray(V_dac, float)
-    sim = act.simulate(V, s0=prep.state, noise=np.zeros((2, V.size)), keep_states=True)
+    sim = act.simulate(V, s0=s0, noise=np.zeros((2, V.size)), keep_states=True)
     return np.asarray(act.C_meas @ sim.states[act.layout.z]).ravel()
 
 
+MIN_R2 = 0.9     # below this share of the recordings' variance the model is not their model
+
+
 def fit_scale(cfg: ActuatorConfig, drives: list[tuple[np.ndarray, np.ndarray]],
-              actuator: Actuator | None = None, source: str = "<scale fit>") -> ScaleFit:
+              actuator: Actuator | None = None, source: str = "<scale fit>",
+              state0=None) -> ScaleFit:
     """``drives``: (V_dac with N values, recorded displacement with N + 1) per recording.
     The 95 % interval is +-1.96 standard deviations from the residual variance (the
-    residuals hold the model's misfit, not only noise: a floor, not a guarantee)."""
+    residuals hold the model's misfit, not only noise: a floor, not a guarantee).
+    Refused (InputError) when the scaled model explains less than MIN_R2 of the
+    recordings' variance about their means. ``state0``: see ``modelled_measurement``."""
     t0 = time.perf_counter()
     models, recs = [], []
     for V, y in drives:
@@ -70,7 +78,7 @@ def fit_scale(cfg: ActuatorConfig, drives: list[tuple[np.ndarray, np.ndarray]],
         if y.size != np.asarray(V).size + 1:
             raise InputError(f"{y.size} displacement samples for {np.asarray(V).size} DAC "
                              "values (needs one more)")
-        models.append(modelled_measurement(cfg, V, actuator))
+        models.append(modelled_measurement(cfg, V, actuator, state0))
         recs.append(y)
     # one scale, one offset per recording: centre each recording, then a single slope
     mc = [m - m.mean() for m in models]
@@ -86,12 +94,17 @@ def fit_scale(cfg: ActuatorConfig, drives: list[tuple[np.ndarray, np.ndarray]],
     if not (np.isfinite(scale) and scale > 0 and np.isfinite(sd)):
         raise InputError(f"the recorded displacement does not follow the model's "
                          f"(least-squares scale {scale:.3g}); no calibration")
-    start = {k: get_value(cfg, k) for k in FORCE_KEYS if get_value(cfg, k) != 0.0}
-    fitted = with_values(cfg, {k: v * scale for k, v in start.items()}, source)
+    r2 = 1.0 - sum(r @ r for r in res) / float(sum(y @ y for y in yc))
+    if not r2 >= MIN_R2:
+        raise InputError(f"the scaled model explains {100 * r2:.3g} % of the recorded "
+                         f"displacement's variance (at least {100 * MIN_R2:g} % needed); "
+                         "no calibration")
+    coefficients = {k: get_value(cfg, k) for k in FORCE_KEYS if get_value(cfg, k) != 0.0}
+    fitted = with_values(cfg, {k: v * scale for k, v in coefficients.items()}, source)
     offsets = [float(y.mean() - scale * m.mean()) for m, y in zip(models, recs)]
-    return ScaleFit(scale, (scale - Z95 * sd, scale + Z95 * sd), start, offsets,
+    return ScaleFit(scale, (scale - Z95 * sd, scale + Z95 * sd), coefficients, offsets,
                     [float(np.sqrt(np.mean(r * r))) for r in res], [r.size for r in res],
-                    time.perf_counter() - t0, fitted)
+                    time.perf_counter() - t0, r2, fitted)
 
 
 __all__ = ["FORCE_KEYS", "ScaleFit", "fit_scale", "modelled_measurement"]
