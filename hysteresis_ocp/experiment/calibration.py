@@ -51,10 +51,6 @@ class ScaleCalibration:
     design: ActuatorConfig          # the design with the scaled coefficients
     result: ScaleFit
 
-    @property
-    def values(self) -> dict[str, float]:
-        return self.result.values
-
     def summary(self) -> dict:
         """JSON-ready, in the form of ``Calibration.summary``."""
         r = self.result
@@ -85,10 +81,6 @@ class Calibration:
     design: ActuatorConfig          # the design with the fitted values
     result: FitResult
     recording: Recording
-
-    @property
-    def values(self) -> dict[str, float]:
-        return dict(zip(self.result.names, self.result.values))
 
     def summary(self) -> dict:
         """JSON-ready: per parameter its start, fitted value and 95 % interval; the

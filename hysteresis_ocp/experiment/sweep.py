@@ -84,7 +84,7 @@ class CalibrationSpec(_Spec):
     hessian: Literal["gauss-newton", "exact"] = Field(
         "exact", description="Hessian of the solve on the fitted design, warm from the "
         "uncalibrated optimum: exact (Newton near a solution: 4-5 iterations on Table 3's "
-        "cases, where Gauss-Newton took 5-21) or the design's ocp.hessian")
+        "cases, fewer and steadier than Gauss-Newton's) or gauss-newton")
 
     @model_validator(mode="after")
     def _fit_options(self):
@@ -216,14 +216,16 @@ class Experiment:
         # a calibrated solve depends on the plant too (it is fitted to the plant's response)
         exp._solve_keys = {u["id"]: _solve_key(d[0], u, d[1] if spec.calibration else None)
                            for u, d in zip(exp.units, dumps)}
+        exp._leaders = {}
+        for u in exp.units:
+            exp._leaders.setdefault(exp._solve_keys[u["id"]], u["id"])
         return exp
 
     def group_leader(self, unit_id: str) -> str:
         """The first unit, in the experiment's order, that shares this unit's solve
         (``hocp run`` passes it to the workers as ``unit["leader"]``: a calibration
         records with its noise, whichever unit of the group runs first)."""
-        key = self._solve_keys[unit_id]
-        return next(u["id"] for u in self.units if self._solve_keys[u["id"]] == key)
+        return self._leaders[self._solve_keys[unit_id]]
 
     def groups(self, units: list[dict]) -> list[list[dict]]:
         """``units`` split into groups that share one optimal solve, in their order."""
@@ -351,11 +353,9 @@ def _solve_design(design: ActuatorConfig, problem, unit: dict, warm=None):
     if len(stage_configs(design)) > 1:
         return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
                                        unit["periods"]).result, None
-    if warm is not None and warm[1] is not None and problem.input == "voltage" and (
-            design.ocp.window_samples is None):
+    if warm is not None and warm[1] is not None:     # (MultipleShooting checks the shape)
         ms = MultipleShooting(problem, scale_like=warm[1])
-        if ms.lbw.size == warm[0].warm["x"].size and ms.lbg.size == warm[0].warm["lam_g"].size:
-            return ms.solve(warm[0]), ms
+        return ms.solve(warm[0]), ms
     return solve_tracking(problem)
 
 
