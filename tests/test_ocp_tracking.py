@@ -154,13 +154,15 @@ def test_field_route_keeps_the_dac_range_when_the_reference_needs_more():
 def test_a_large_residual_gauss_newton_solve_goes_on_with_the_exact_hessian():
     """A reference the field route cannot follow within the DAC range (7 % error): the
     Gauss-Newton Hessian crawls there, so after ocp.gauss_newton_max_iter the solve goes
-    on with the exact Hessian from where it stopped, and ends where an exact solve does."""
+    on with the exact Hessian from where it stopped, and ends where an exact solve does.
+    (The rms bound is active here; in the NLP from the start, so that the solve is one.)"""
     results = {}
     for hessian in ("gauss-newton", "exact"):
         cfg = variant(**SMALL, ocp={"hessian": hessian, "gauss_newton_max_iter": 40})
         act = Actuator(cfg, quantize=False)
         results[hessian] = MultipleShooting(tracking_problem(
-            cfg, 1000, amplitude=60e-6, periods=1, actuator=act, route="field")).solve()
+            cfg, 1000, amplitude=60e-6, periods=1, actuator=act, route="field"),
+            rms_in_nlp=True).solve()
     gn, exact = results["gauss-newton"], results["exact"]
     assert gn.success and exact.success
     assert [(ph["hessian"], ph["status"]) for ph in gn.stats["hessian_phases"]] == [
@@ -235,3 +237,49 @@ def test_the_optimizer_keeps_the_fields_inside_the_models_field_window():
     assert r.H.min() >= 33e3 and r.H.max() <= 47e3
     assert r.H.max() > 46.8e3                        # the bound is active: it did matter
     Actuator(cfg).simulate(r.u, problem.prepared.state)     # raises outside the window
+
+
+def test_a_solve_above_the_rms_bound_is_solved_again_with_it():
+    """The rms-current bound enters the NLP only when a solution without it exceeds it
+    (a dense row of the KKT matrix otherwise): at a reference beyond reach the bound is
+    active, and the lazy solve ends where a solve with the bound from the start does."""
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
+                  protocol={"magnetization": None}, numerics={"substeps": 1})
+    problem = tracking_problem(cfg, 500, amplitude=500e-6, periods=0.5)
+    lazy = MultipleShooting(problem).solve()
+    direct = MultipleShooting(problem, rms_in_nlp=True).solve()
+    assert lazy.success and direct.success, (lazy.status, direct.status)
+    assert [ph.get("rms_bound", False) for ph in lazy.stats["hessian_phases"]][0] is False
+    assert any(ph.get("rms_bound") for ph in lazy.stats["hessian_phases"])
+    for r in (lazy, direct):
+        assert np.mean(r.i[1:] ** 2) == pytest.approx(problem.current_rms ** 2, rel=1e-6)
+    assert lazy.cost == pytest.approx(direct.cost, rel=1e-6)
+    # within reach the bound is inactive: one solve, below it
+    easy = MultipleShooting(tracking_problem(cfg, 500, amplitude=10e-6, periods=0.5)).solve()
+    assert easy.success and not any(ph.get("rms_bound") for ph in easy.stats["hessian_phases"])
+    assert np.mean(easy.i[1:] ** 2) < 0.99 * problem.current_rms ** 2
+
+
+def test_an_output_gain_solves_the_design_with_its_force_scaled():
+    """solve(output_gain=k) is the design with a1, a2 times k (what fit.scale
+    calibrates), without a new transcription: the same optimum as a transcription of
+    that config, its structure and sensor states k times the design's."""
+    k = 1.04
+    opts = {"weights": {"R_per_V2_s": 1e-3}, "ipopt": {"tol": 1e-10}}
+    cfg = variant(**SMALL, ocp=opts)
+    scaled = variant(**SMALL, ocp=opts, force={"a1_N_per_A_m": k * cfg.force.a1_N_per_A_m,
+                                               "a2_N_m2_per_A2": k * cfg.force.a2_N_m2_per_A2})
+    ms = MultipleShooting(tracking_problem(cfg, 1000, periods=1))
+    first = ms.solve()
+    by_gain = ms.solve(first, output_gain=k, hessian="exact")
+    by_config = MultipleShooting(tracking_problem(scaled, 1000, periods=1)).solve()
+    assert first.success and by_gain.success and by_config.success
+    assert np.max(np.abs(by_gain.u - first.u)) > 1e-3 * np.max(np.abs(first.u))  # it moved
+    assert np.max(np.abs(by_gain.u - by_config.u)) < 1e-5 * np.max(np.abs(by_config.u))
+    assert np.max(np.abs(by_gain.y - by_config.y)) < 1e-6 * np.ptp(by_config.y)
+    z = ms.act.layout.z
+    assert np.max(np.abs(by_gain.states[z] - by_config.states[z])) < 1e-5 * np.abs(by_config.states[z]).max()
+    assert by_gain.cost == pytest.approx(by_config.cost, rel=1e-5)
+    assert "force scaled by 1.04" in by_gain.method
+    with pytest.raises(ValueError, match="output_gain"):
+        ms.solve(first, output_gain=0.0)

@@ -27,6 +27,7 @@ conditions, to IPOPT's tolerance.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cached_property
 
 import time
@@ -68,10 +69,18 @@ def _refused_option(options: dict) -> str:
 class MultipleShooting:
     """Transcription of a :class:`TrackingProblem`; ``solve()`` returns an OCPResult."""
 
-    def __init__(self, problem: TrackingProblem, scale_like: "MultipleShooting | None" = None):
+    def __init__(self, problem: TrackingProblem, scale_like: "MultipleShooting | None" = None,
+                 rms_in_nlp: bool = False):
         """``scale_like``: a previous transcription of a problem of the same shape whose
         variable scaling is reused, so that its results warm-start this one unchanged
-        (continuation in a parameter, neighbouring frequencies of a sweep)."""
+        (continuation in a parameter, neighbouring frequencies of a sweep).
+
+        ``rms_in_nlp``: the rms-current bound (if the problem has one) is a constraint
+        of the NLP from the start. By default it enters only if a solution without it
+        exceeds it (``solve``): as one constraint on every current it is a dense row of
+        the KKT matrix, which doubled MUMPS's factorization time (Table 3 at 100 Hz: 14.7
+        s against 7.0 s in 12-13 iterations), while a solution that keeps it without it is
+        a solution with it (its multiplier zero)."""
         if problem.N > MAX_NLP_SAMPLES:
             raise InputError(
                 f"--periods: the horizon has {problem.N} samples, one NLP at most "
@@ -79,6 +88,7 @@ class MultipleShooting:
                 "shorten it, or solve in windows (--window SAMPLES, ocp.window_samples)")
         self.problem = problem
         self._scale_like = scale_like
+        self.rms_in_nlp = rms_in_nlp and problem.current_rms is not None
         self._callbacks = []
         t0 = time.perf_counter()
         act = problem.actuator
@@ -251,12 +261,15 @@ class MultipleShooting:
         C_full = np.zeros((1, ns))
         C_full[0, act.layout.z] = p.C_out
         C_full = ca.sparsify(ca.DM(C_full))      # structural zeros: a sparse cost Hessian
-        e = p.tracking_errors(ca.mtimes(C_full, S))
+        # the output gain, an NLP parameter (``solve(output_gain=...)``): the design with
+        # its force scaled, to which its structure and sensor states are proportional
+        gain = self._gain = ca.MX.sym("output_gain")
+        e = p.tracking_errors(ca.mtimes(C_full, S), gain)
         J = p.cost(e, U)
         self.J_scale = p.cost_scale
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
-        if p.current_rms is not None:
+        if self.rms_in_nlp:
             extra.append(p.mean_square_current(S[act.layout.i, :]))
         g_stage = ca.vec(codegen.mapped(stage, N)(SPu, Vu) * ca.repmat(ca.DM(rc), 1, N))
         g_extra = ca.vertcat(*extra)
@@ -270,17 +283,18 @@ class MultipleShooting:
             start = (k - 1) * nv + head
             rows.append(ca.horzcat(ca.MX(nc, start), blocks[k], ca.MX(nc, N * nv - start - nz)))
         jac_g = ca.vertcat(ca.vertcat(*rows), ca.jacobian(g_extra, w))
-        self.jac_g = ca.Function("nlp_jac_g", [w, ca.MX.sym("p", 0)], [g_all, jac_g],
+        self.jac_g = ca.Function("nlp_jac_g", [w, ca.MX.sym("p")], [g_all, jac_g],
                                  ["x", "p"], ["g", "jac_g_x"])
 
         # Hessian of the Lagrangian: the cost's and the rms-current bound's (convex),
         # differentiated by CasADi; the exact Hessian adds the dynamics' curvature
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_all.numel())
         lagrangian_cheap = lam_f * f + ca.dot(lam_g[nc * N:], g_extra)
-        self._hessian_parts = (w, SPu, Vu, lam_f, lam_g, ca.hessian(lagrangian_cheap, w)[0])
+        self._hessian_parts = (w, gain, SPu, Vu, lam_f, lam_g, ca.hessian(lagrangian_cheap, w)[0])
         self.hessian = act.cfg.ocp.hessian
 
-        self.nlp = {"x": w, "f": f, "g": g_all}
+        self.nlp = {"x": w, "p": gain, "f": f, "g": g_all}
+        self._lam_size = nc * N + (p.current_rms is not None)   # see solve()
         self.lbg = np.concatenate([np.zeros(nc * N), -np.inf * np.ones(len(extra))])
         self.ubg = np.concatenate([np.zeros(nc * N),
                                    [p.current_rms ** 2] if extra else np.zeros(0)])
@@ -326,11 +340,11 @@ class MultipleShooting:
 
     def hessian_function(self, exact: bool) -> ca.Function:
         """IPOPT's Hessian of the Lagrangian: Gauss-Newton, or ``exact``."""
-        w, SP, V, lam_f, lam_g, H = self._hessian_parts
+        w, gain, SP, V, lam_f, lam_g, H = self._hessian_parts
         if exact:
             N = self.problem.N
             H = H + self._stage_hessian(SP, V, lam_g[:self._nc * N], N)
-        return ca.Function("nlp_hess_l", [w, ca.MX.sym("p", 0), lam_f, lam_g], [ca.triu(H)],
+        return ca.Function("nlp_hess_l", [w, gain, lam_f, lam_g], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
     def _stage_hessian(self, SPu, Vu, lam, N):
@@ -384,24 +398,50 @@ class MultipleShooting:
             self._exact = ca.nlpsol("tracking_exact", "ipopt", self.nlp, self._logged(opts, "exact"))
         return self._exact
 
-    def solve(self, warm: OCPResult | None = None) -> OCPResult:
+    def solve(self, warm: OCPResult | None = None, output_gain: float = 1.0,
+              hessian: str | None = None) -> OCPResult:
         """Solve from the simulated initial guess, or warm from a previous result of a
         transcription with the same shape and scaling (see ``scale_like``): primal and
         dual values, with IPOPT's warm-start options.
 
+        ``output_gain``: solve for the design with its force coefficients (a1, a2 of eq.
+        11) multiplied by it, as ``fit.scale`` calibrates them. Its structure and sensor
+        states are exactly that many times the design's, so it is this NLP with the cost
+        taking the output times the gain, and the result is mapped to its states: a
+        calibrated re-solve needs no new transcription, and the optimum of the design
+        itself is a feasible warm start for it. ``hessian`` ("exact" or "gauss-newton"):
+        instead of ``ocp.hessian``, for a warm start.
+
         With the Gauss-Newton Hessian, a solve that has not converged after
         ``ocp.gauss_newton_max_iter`` iterations goes on from its last iterate with the
         exact Hessian: Gauss-Newton converges slowly when the residual is large (a
-        reference the actuator cannot follow), the exact Hessian does not."""
+        reference the actuator cannot follow), the exact Hessian does not.
+
+        A solution above the rms-current bound, which this NLP does not hold (see
+        ``rms_in_nlp``), is solved again from where it ended with the bound in the NLP;
+        the result counts both solves. A problem whose optimum is at the bound pays for
+        this: the field route's 60 um test case took 73 iterations against 23 with the
+        bound in the NLP from the start. Results carry the rms bound's multiplier last in
+        their ``warm["lam_g"]`` (zero if the bound was not in the NLP), so that they warm
+        start a transcription with the bound or without."""
         p, act = self.problem, self.act
-        args = dict(lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        if not (np.isfinite(output_gain) and output_gain > 0):
+            raise ValueError(f"output_gain {output_gain!r}: must be > 0 and finite")
+        if output_gain != 1.0 and self.field_route:
+            raise ValueError("output_gain: voltage route only (the field route's replay "
+                             "runs the design itself)")
+        hessian = hessian or self.hessian
+        args = dict(lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg, p=output_gain)
         solver = self.solver
         if warm is not None:
-            if warm.warm["x"].size != self.lbw.size or warm.warm["lam_g"].size != self.lbg.size:
+            if warm.warm["x"].size != self.lbw.size or warm.warm["lam_g"].size != self._lam_size:
                 raise ValueError("warm start from a problem of another shape")
-            args.update(x0=warm.warm["x"], lam_x0=warm.warm["lam_x"], lam_g0=warm.warm["lam_g"])
-            solver = self._warm_solver()
+            args.update(x0=warm.warm["x"], lam_x0=warm.warm["lam_x"],
+                        lam_g0=warm.warm["lam_g"][:self.lbg.size])
+            solver = self._exact_solver() if hessian == "exact" else self._warm_solver()
         else:
+            if hessian != self.hessian:
+                raise ValueError("hessian: only for a warm start (a cold solve uses ocp.hessian)")
             fresh, t0 = "w0" not in self.__dict__, time.perf_counter()
             args.update(x0=self.w0)
             if fresh:               # the guess of a transcription made with scale_like
@@ -409,9 +449,9 @@ class MultipleShooting:
         t0 = time.perf_counter()
         sol = solver(**args)
         stats = solver.stats()
-        phases = [{"hessian": self.hessian, "status": stats["return_status"],
+        phases = [{"hessian": hessian, "status": stats["return_status"],
                    "iterations": int(stats["iter_count"])}]
-        if self.hessian == "gauss-newton" and not _converged(stats):
+        if hessian == "gauss-newton" and not _converged(stats):
             args.update(x0=sol["x"], lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
             exact = self._exact_solver()
             sol = exact(**args)
@@ -424,25 +464,41 @@ class MultipleShooting:
         s0 = p.prepared.state
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
         y0 = (p.C_out @ s0[act.layout.z]).item()
-        y = np.concatenate([[y0], Y.ravel()]) - p.y_offset
+        y = output_gain * (np.concatenate([[y0], Y.ravel()]) - p.y_offset)
+        states = np.hstack([s0[:, None], S])
+        states[act.layout.z] *= output_gain
         error = percent_rms_error(y[p.tracked], p.reference)
         u = U.ravel()
         replay = p.replay(u) if self.field_route else {}
         judged = replay.get("replay_percent_rms_error", error)
-        hessian = " then ".join(dict.fromkeys(ph["hessian"] for ph in phases))
-        return OCPResult(
+        used = " then ".join(dict.fromkeys(ph["hessian"] for ph in phases))
+        lam_g = np.zeros(self._lam_size)
+        lam_g[:self.lbg.size] = np.array(sol["lam_g"]).ravel()
+        result = OCPResult(
             t=p.t, u=u, i=i, H=act.coil.field(i), y=y, reference=p.reference_full,
-            states=np.hstack([s0[:, None], S]),
+            states=states,
             status=stats["return_status"], success=_converged(stats),
             iterations=sum(ph["iterations"] for ph in phases),
             cost=float(sol["f"]) * self.J_scale, build_s=self.build_s, solve_s=solve_s,
             percent_rms_error=error,
             reference_achieved=judged <= act.cfg.ocp.acceptable_error_percent, stats=stats,
-            method="direct multiple shooting (IPOPT, " + hessian + " Hessian), " + (
-                "field input, voltage by (32)" if self.field_route else "voltage input"),
+            method="direct multiple shooting (IPOPT, " + used + " Hessian), " + (
+                "field input, voltage by (32)" if self.field_route else "voltage input") + (
+                f", force scaled by {output_gain:.6g}" if output_gain != 1.0 else ""),
             **replay,
             warm={"x": np.array(sol["x"]).ravel(), "lam_x": np.array(sol["lam_x"]).ravel(),
-                  "lam_g": np.array(sol["lam_g"]).ravel()})
+                  "lam_g": lam_g})
+        if p.current_rms is None or self.rms_in_nlp or p.keeps_rms_current(i, rtol=0.0):
+            return result
+        # above the rms bound without it: again from here, with it (the exact Hessian
+        # from here took 30 iterations in the case below, Gauss-Newton then exact 24)
+        bounded = MultipleShooting(p, scale_like=self, rms_in_nlp=True)
+        again = bounded.solve(result, output_gain, hessian)
+        return replace(again, build_s=self.build_s + bounded.build_s,
+                       solve_s=solve_s + again.solve_s,
+                       iterations=result.iterations + again.iterations,
+                       stats={**again.stats, "hessian_phases": phases + [
+                           {**ph, "rms_bound": True} for ph in again.stats["hessian_phases"]]})
 
 
 def _converged(stats: dict) -> bool:

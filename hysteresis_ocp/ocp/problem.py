@@ -89,13 +89,15 @@ class TrackingProblem:
         """Mask of the drive's samples where the reference is tracked (t >= 0)."""
         return np.arange(self.N + 1) >= self.lead_in
 
-    def tracking_errors(self, y):
+    def tracking_errors(self, y, gain=1.0):
         """e in (27) at samples 1..N: the tracked output y there (m; a CasADi row or
         column of N values) minus the reference and the output's offset, zero over the
-        lead-in."""
-        r = ca.DM(np.nan_to_num(self.reference_full[1:]) + self.y_offset)
+        lead-in. With ``gain``, the output's change from the start is taken ``gain``
+        times: the output of the model with its force coefficients scaled by ``gain``,
+        to which the displacement and the measurement are proportional (``fit.scale``)."""
+        r = ca.DM(np.nan_to_num(self.reference_full[1:]))
         mask = ca.DM(self.tracked[1:].astype(float))
-        return (y - ca.reshape(r, y.shape)) * ca.reshape(mask, y.shape)
+        return (gain * y - ca.reshape(r + gain * self.y_offset, y.shape)) * ca.reshape(mask, y.shape)
 
     def cost(self, e, u):
         """J (27)-(28) discretized, for CasADi or numpy rows: e the tracking errors at
