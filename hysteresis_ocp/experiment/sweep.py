@@ -381,12 +381,18 @@ def _solve(design: ActuatorConfig, problem, unit: dict, loop: ClosedLoop, spec, 
         if not cal.result.success:
             raise RuntimeError(f"calibration: the fit of {', '.join(c.fit_params)} did not "
                                f"converge ({cal.result.status})")
-    fitted = cal.design
-    if c.hessian != fitted.ocp.hessian:
-        fitted = override_config(fitted, [f"ocp.hessian={c.hessian}"])
-    problem2 = tracking_problem(fitted, unit["frequency_Hz"], unit["amplitude_m"],
-                                unit["periods"], actuator=Actuator(fitted))
-    sol2, _ = _solve_design(fitted, problem2, unit, warm=(sol, ms))
+    if c.method == "output_scale" and ms is not None and not ms.field_route:
+        # the design with its force scaled is the design's NLP with the output gain
+        # (MultipleShooting.solve): no new transcription, and the first optimum is a
+        # feasible start for it
+        sol2 = ms.solve(sol, output_gain=cal.result.scale, hessian=c.hessian)
+    else:
+        fitted = cal.design
+        if c.hessian != fitted.ocp.hessian:
+            fitted = override_config(fitted, [f"ocp.hessian={c.hessian}"])
+        problem2 = tracking_problem(fitted, unit["frequency_Hz"], unit["amplitude_m"],
+                                    unit["periods"], actuator=Actuator(fitted))
+        sol2, _ = _solve_design(fitted, problem2, unit, warm=(sol, ms))
     summary = cal.summary()
     summary["uncalibrated_open_loop"] = run.percent_rms_error(spec.error_on == "measurement", lead)
     return {**out, "solution": sol2, "calibration": {
