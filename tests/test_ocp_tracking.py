@@ -281,5 +281,11 @@ def test_an_output_gain_solves_the_design_with_its_force_scaled():
     assert np.max(np.abs(by_gain.states[z] - by_config.states[z])) < 1e-5 * np.abs(by_config.states[z]).max()
     assert by_gain.cost == pytest.approx(by_config.cost, rel=1e-5)
     assert "force scaled by 1.04" in by_gain.method
+    # the same by Gauss-Newton from the same start
+    by_gn = ms.solve(first, output_gain=k, hessian="gauss-newton")
+    assert by_gn.success and by_gn.stats["hessian_phases"][0]["hessian"] == "gauss-newton"
+    assert np.max(np.abs(by_gn.u - by_config.u)) < 1e-5 * np.max(np.abs(by_config.u))
     with pytest.raises(ValueError, match="output_gain"):
         ms.solve(first, output_gain=0.0)
+    with pytest.raises(ValueError, match="hessian"):
+        ms.solve(first, hessian="newton")

@@ -384,10 +384,16 @@ class MultipleShooting:
         self._callbacks.append(cb)
         return {**opts, "iteration_callback": cb}
 
-    def _warm_solver(self):
+    def _warm_solver(self, hessian: str):
+        """Warm-started IPOPT with the ``hessian`` given (the exact one: ``_exact_solver``)."""
+        if hessian == "exact":
+            return self._exact_solver()
         if not hasattr(self, "_warm"):
+            opts = {**self._opts, **WARM_OPTIONS, "hess_lag": self.hessian_function(False),
+                    "ipopt.max_iter": min(self.act.cfg.ocp.ipopt.max_iter,
+                                          self.act.cfg.ocp.gauss_newton_max_iter)}
             self._warm = ca.nlpsol("tracking_warm", "ipopt", self.nlp,
-                                   self._logged({**self._opts, **WARM_OPTIONS}, self.hessian))
+                                   self._logged(opts, "gauss-newton"))
         return self._warm
 
     def _exact_solver(self):
@@ -431,6 +437,8 @@ class MultipleShooting:
             raise ValueError("output_gain: voltage route only (the field route's replay "
                              "runs the design itself)")
         hessian = hessian or self.hessian
+        if hessian not in ("exact", "gauss-newton"):
+            raise ValueError(f"hessian {hessian!r}: 'exact' or 'gauss-newton'")
         args = dict(lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg, p=output_gain)
         solver = self.solver
         if warm is not None:
@@ -438,7 +446,7 @@ class MultipleShooting:
                 raise ValueError("warm start from a problem of another shape")
             args.update(x0=warm.warm["x"], lam_x0=warm.warm["lam_x"],
                         lam_g0=warm.warm["lam_g"][:self.lbg.size])
-            solver = self._exact_solver() if hessian == "exact" else self._warm_solver()
+            solver = self._warm_solver(hessian)
         else:
             if hessian != self.hessian:
                 raise ValueError("hessian: only for a warm start (a cold solve uses ocp.hessian)")
