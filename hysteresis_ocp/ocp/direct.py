@@ -263,7 +263,7 @@ class MultipleShooting:
         C_full = ca.sparsify(ca.DM(C_full))      # structural zeros: a sparse cost Hessian
         # the output gain, an NLP parameter (``solve(output_gain=...)``): the design with
         # its force scaled, to which its structure and sensor states are proportional
-        gain = self._gain = ca.MX.sym("output_gain")
+        gain = ca.MX.sym("output_gain")
         e = p.tracking_errors(ca.mtimes(C_full, S), gain)
         J = p.cost(e, U)
         self.J_scale = p.cost_scale
