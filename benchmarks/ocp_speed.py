@@ -3,12 +3,14 @@ the paper's frequencies, growth with the horizon, warm starts through a sweep, a
 whole `hocp solve --freq 1000 --periods 10` from process start to files written.
 
 Run:  python benchmarks/ocp_speed.py [--config oty77.yaml]
-          [--parts paper,horizon,windows,warm,cli] [--periods 10,20]
+          [--parts paper,horizon,windows,warm,cli,rms] [--periods 10,20]
           [--freqs 1000,300] [--set ocp.output=measurement --set ocp.ipopt.mu_strategy=monotone]
 
 ``--set KEY=VALUE`` (repeatable; the value is read as YAML) changes the config of the
-paper, horizon and warm parts, so the comparisons in docs/ocp.md are one command each;
-``--freqs`` picks paper frequencies.
+paper, horizon, warm and rms parts, so the comparisons in docs/ocp.md are one command
+each; ``--freqs`` picks paper frequencies. ``rms`` (not in the default parts) solves the
+paper cases with the rms-current bound in the NLP from the start and as it enters by
+default, only if a solution exceeds it (docs/ocp.md, "The problem").
 
 Targets (issue 3): the 1 kHz, 10-period case under 2 s from process start; solve time
 at most linear in the horizon; warm starts cutting iterations. The script prints what it
@@ -42,7 +44,7 @@ def main():
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--config", default="oty77.yaml")
     a.add_argument("--parts", default="paper,horizon,windows,warm,cli",
-                   help="comma-separated subset of paper,horizon,windows,warm,cli")
+                   help="comma-separated subset of paper,horizon,windows,warm,cli,rms")
     a.add_argument("--freqs", help="comma-separated paper frequencies (Hz) for --parts paper")
     a.add_argument("--periods", help="comma-separated horizons in periods at 1 kHz for "
                    "--parts horizon (default 2,5,10,20) and windows (default 10,20,40)")
@@ -68,6 +70,8 @@ def main():
         warm(cfg, head)
     if "cli" in parts:
         cli(args.config)
+    if "rms" in parts:
+        rms(cfg, head, cases)
 
 
 def paper(cfg, head, cases):
@@ -128,6 +132,16 @@ def warm(cfg, head):
             row(f"{amp * 1e6:g} um warm", ms.problem.N, ms.solve(warm=prev), ms)
         prev, prev_ms = cold, ms
 
+
+
+def rms(cfg, head, cases):
+    print("\nThe rms-current bound in the NLP from the start, and only when exceeded:")
+    print(head)
+    for f, per in cases:
+        p = tracking_problem(cfg, f, periods=per)
+        for label, in_nlp in (("in the NLP", True), ("when exceeded", False)):
+            ms = MultipleShooting(p, rms_in_nlp=in_nlp)
+            row(f"{f} Hz, {label}", p.N, ms.solve(), ms)
 
 
 def cli(config):

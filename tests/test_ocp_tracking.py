@@ -249,7 +249,7 @@ def test_a_solve_above_the_rms_bound_is_solved_again_with_it():
     lazy = MultipleShooting(problem).solve()
     direct = MultipleShooting(problem, rms_in_nlp=True).solve()
     assert lazy.success and direct.success, (lazy.status, direct.status)
-    assert [ph.get("rms_bound", False) for ph in lazy.stats["hessian_phases"]][0] is False
+    assert not lazy.stats["hessian_phases"][0].get("rms_bound")     # first without it
     assert any(ph.get("rms_bound") for ph in lazy.stats["hessian_phases"])
     for r in (lazy, direct):
         assert np.mean(r.i[1:] ** 2) == pytest.approx(problem.current_rms ** 2, rel=1e-6)

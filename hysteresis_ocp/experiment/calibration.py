@@ -43,6 +43,8 @@ from ..fit.scale import ScaleFit, fit_scale
 from ..plant import Actuator
 
 DEFAULT_PARAMS = ("force.a1_N_per_A_m",)
+
+
 @dataclass
 class ScaleCalibration:
     """The design's force coefficients scaled to the recording (method ``output_scale``,
@@ -58,7 +60,7 @@ class ScaleCalibration:
         return {"method": "output_scale", "status": "closed form", "success": True,
                 "evaluations": 1, "seconds": r.seconds, "scale": r.scale,
                 "scale_ci95": [lo, hi], "r2": r.r2,
-                "params": {k: {"start": v, "value": v * r.scale, "ci95": sorted([v * lo, v * hi])}
+                "params": {k: {"start": v, "value": r.values[k], "ci95": sorted([v * lo, v * hi])}
                            for k, v in r.start.items()},
                 "recordings": [{"samples": r.samples[0], "offset_m": r.offsets_m[0],
                                 "displacement_rms_error_m": r.rms_error_m[0]}]}

@@ -83,7 +83,7 @@ class CalibrationSpec(_Spec):
                                  "least-squares pass")
     hessian: Literal["gauss-newton", "exact"] = Field(
         "exact", description="Hessian of the solve on the fitted design, warm from the "
-        "uncalibrated optimum: exact (Newton near a solution: 4-5 iterations on Table 3's "
+        "uncalibrated optimum: exact (Newton near a solution: 3-6 iterations on Table 3's "
         "cases, fewer and steadier than Gauss-Newton's) or gauss-newton")
 
     @model_validator(mode="after")

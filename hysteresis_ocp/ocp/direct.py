@@ -78,9 +78,9 @@ class MultipleShooting:
         ``rms_in_nlp``: the rms-current bound (if the problem has one) is a constraint
         of the NLP from the start. By default it enters only if a solution without it
         exceeds it (``solve``): as one constraint on every current it is a dense row of
-        the KKT matrix, which doubled MUMPS's factorization time (Table 3 at 100 Hz: 14.7
-        s against 7.0 s in 12-13 iterations), while a solution that keeps it without it is
-        a solution with it (its multiplier zero)."""
+        the KKT matrix, which nearly doubled the time per iteration of Table 3's 100 Hz
+        case (docs/ocp.md, "The problem"), while a solution that keeps it without it is a
+        solution with it (its multiplier zero)."""
         if problem.N > MAX_NLP_SAMPLES:
             raise InputError(
                 f"--periods: the horizon has {problem.N} samples, one NLP at most "
@@ -425,9 +425,8 @@ class MultipleShooting:
 
         A solution above the rms-current bound, which this NLP does not hold (see
         ``rms_in_nlp``), is solved again from where it ended with the bound in the NLP;
-        the result counts both solves. A problem whose optimum is at the bound pays for
-        this: the field route's 60 um test case took 73 iterations against 23 with the
-        bound in the NLP from the start. Results carry the rms bound's multiplier last in
+        the result counts both solves; a problem whose optimum is at the bound pays for
+        that second solve (docs/ocp.md, "The problem"). Results carry the rms bound's multiplier last in
         their ``warm["lam_g"]`` (zero if the bound was not in the NLP), so that they warm
         start a transcription with the bound or without."""
         p, act = self.problem, self.act
@@ -498,8 +497,7 @@ class MultipleShooting:
                   "lam_g": lam_g})
         if p.current_rms is None or self.rms_in_nlp or p.keeps_rms_current(i, rtol=0.0):
             return result
-        # above the rms bound without it: again from here, with it (the exact Hessian
-        # from here took 30 iterations in the case below, Gauss-Newton then exact 24)
+        # above the rms bound without it: again from here, with it
         bounded = MultipleShooting(p, scale_like=self, rms_in_nlp=True)
         again = bounded.solve(result, output_gain, hessian)
         return replace(again, build_s=self.build_s + bounded.build_s,
