@@ -143,6 +143,39 @@ def kernel_update_with_slope(x, He, Hc, dt, p: KernelParameters):
     return _update(x, He, Hc, dt, p, slope=True)
 
 
+def kernel_partials(x, He, Hc, dt, p: KernelParameters):
+    """(x', M', dx'/dx, dx'/dHe, dM'/dx', dM'/dHe): :func:`kernel_update` and its four
+    partial derivatives, in closed form from the quantities the update already forms.
+
+    dx'/dx is the decay exp(-(p(+-) + p(-+)) dt); dx'/dHe is taken at fixed x; dM'/dx'
+    (field units) and dM'/dHe (dimensionless) at fixed x'. The total slope of
+    :func:`kernel_update_with_slope` is dM'/dHe + dM'/dx' dx'/dHe. These are what a
+    condensed optimizer chains through a field history: every kernel's fraction depends
+    only on its own fraction and the field, so the chain is a product of scalars per
+    kernel. Modes other than rate_dependent: the relay's partials are taken as those of
+    a frozen kernel (it is not differentiable at its switching fields)."""
+    if p.mode != "rate_dependent":
+        x_new = x if p.mode == "reversible" else relaxed_fraction(x, He, Hc)
+        zero = 0 * He
+        return (x_new, _magnetization(x_new, He, p, None), 1 + zero, zero,
+                2 * p.M_R + zero, 1 / p.eta + zero)
+    (s1, a1, q1, d1), (s2, a2, q2, d2) = _parts_and_slopes(He, Hc, p)
+    g = (a1 / q1, a2 / q2)
+    x_eq = sigmoid(s1 - s2 + ca.log(q1 / q2))
+    c = p.rate_prefactor * dt
+    decay = ca.exp(-c * (g[0] + g[1]))
+    x_new = x_eq + (x - x_eq) * decay
+    M_new = _magnetization(x_new, He, p, g)
+    dg = (p.a * g[0] * d1, -p.a * g[1] * d2)
+    dx_eq = -p.a * x_eq * (1 - x_eq) * (d1 + d2)
+    dx_dH = dx_eq * (1 - decay) - (x - x_eq) * c * (dg[0] + dg[1]) * decay
+    if not p.thermal_average:
+        return x_new, M_new, decay, dx_dH, 2 * p.M_R + 0 * He, 1 / p.eta + 0 * He
+    t = p.thermal_scale
+    return (x_new, M_new, decay, dx_dH, 2 * p.M_R + t * (g[0] + g[1]),
+            1 / p.eta + t * (x_new * dg[0] - (1 - x_new) * dg[1]))
+
+
 def _update(x, He, Hc, dt, p: KernelParameters, slope: bool):
     if p.mode != "rate_dependent":
         # fractions frozen, or a relay (piecewise constant in He): M' is linear in He
