@@ -38,7 +38,7 @@ import numpy as np
 from .. import codegen
 from ..config.loader import ConfigError
 from ..errors import InputError
-from ..plant.actuator import ModelRangeError
+from ..plant.actuator import Layout, ModelRangeError
 from ..plant.protocol import run_drive
 from ..metrics import percent_rms_error
 from .problem import FIELD_SCALE, TrackingProblem
@@ -69,6 +69,8 @@ def _refused_option(options: dict) -> str:
 class MultipleShooting:
     """Transcription of a :class:`TrackingProblem`; ``solve()`` returns an OCPResult."""
 
+    label = "direct multiple shooting"     # how results name the method
+
     def __init__(self, problem: TrackingProblem, scale_like: "MultipleShooting | None" = None,
                  rms_in_nlp: bool = False):
         """``scale_like``: a previous transcription of a problem of the same shape whose
@@ -92,18 +94,53 @@ class MultipleShooting:
         self._callbacks = []
         t0 = time.perf_counter()
         act = problem.actuator
-        self.act, self.m, self.ns = act, act.substeps, act.layout.size
+        self.act, self.m = act, act.substeps
+        self.lay = self._shooting_layout()
+        self.ns = self.lay.size
         self.field_route = problem.input == "field"
-        # residuals per stage: flux balance and magnetization per substep; on the field
-        # route the magnetizations, and the current straight between samples (a voltage
-        # held over the sample cannot make any other within-sample path)
-        self.res_kinds = (["M"] * self.m + ["H"] * (self.m - 1) + ["u"] if self.field_route
-                          else ["H", "M"] * self.m)
+        self.res_kinds = self._residual_kinds()
         self.step = self._step_function()
         self._build()
         if scale_like is None:
             self.w0                # the initial guess, part of the build as always
         self.build_s = time.perf_counter() - t0
+
+    # --- what a transcription keeps as shooting states (hooks of ocp.condensed) -------
+    def _shooting_layout(self) -> Layout:
+        """The layout of the NLP's shooting state: here the plant's whole state."""
+        return self.act.layout
+
+    def _shooting(self, S: np.ndarray) -> np.ndarray:
+        """Plant states (rows of ``act.layout``) as shooting states."""
+        return S
+
+    def _full_states(self, S: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Shooting states at samples 1..N of the solution ``x`` as plant states."""
+        return S
+
+    def _residual_kinds(self) -> list[str]:
+        """The unit of each stage residual: flux balance ("H") and magnetization ("M") per
+        substep; on the field route the magnetizations, the current straight between
+        samples (a voltage held over the sample cannot make any other within-sample
+        path) and the DAC voltage ("u")."""
+        m = self.m
+        return ["M"] * m + ["H"] * (m - 1) + ["u"] if self.field_route else ["H", "M"] * m
+
+    def _extra_variables(self) -> int:
+        """How many NLP variables follow the stages' (none here)."""
+        return 0
+
+    def _extra_guess(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def _coupling(self, w, V, Vu):
+        """Constraints coupling the stages beyond their neighbours, with their Jacobian
+        in w (in IPOPT's units): (g, jac_g) or None (none here)."""
+        return None
+
+    def _coupling_hessian(self, w, lam):
+        """The coupling constraints' share of the exact Hessian of the Lagrangian."""
+        return None
 
     # --- model -----------------------------------------------------------------------
     def _step_function(self) -> ca.Function:
@@ -111,7 +148,7 @@ class MultipleShooting:
         (flux balance, magnetization defect) per substep, or on the field route the
         magnetization defects, the straight current and u = the DAC voltage (32) needs."""
         act = self.act
-        s0, u = ca.MX.sym("s", self.ns), ca.MX.sym("u")
+        s0, u = ca.MX.sym("s", act.layout.size), ca.MX.sym("u")
         H, M = ca.MX.sym("H", self.m), ca.MX.sym("M", self.m)
         s, res, v_coil = s0, [], 0
         for j in range(self.m):
@@ -150,9 +187,10 @@ class MultipleShooting:
     def w0(self) -> np.ndarray:
         """The initial guess as IPOPT's scaled variables."""
         g, act = self._guess, self.act
-        return np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
-                          g["M"] / self.s_scale[act.layout.M],
-                          g["S"] / self.s_scale[:, None]]).ravel("F")
+        stages = np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
+                            g["M"] / self.s_scale[self.lay.M],
+                            self._shooting(g["S"]) / self.s_scale[:, None]]).ravel("F")
+        return np.concatenate([stages, self._extra_guess()])
 
     def _initial_guess(self) -> dict:
         """Simulate the design model with a first-harmonic inverse of its own response."""
@@ -223,7 +261,7 @@ class MultipleShooting:
     def _scales(self):
         """(column scale of s, of v, row scale of c): IPOPT's variables are z / scale, its
         constraints c * row scale, so that all are of order one."""
-        m, Ms = self.m, self.s_scale[self.act.layout.M]
+        m, Ms = self.m, self.s_scale[self.lay.M]
         v_scale = np.concatenate([[1.0], np.full(m, FIELD_SCALE), np.full(m, Ms), self.s_scale])
         res_scale = [{"H": FIELD_SCALE, "M": Ms, "u": 1.0}[k] for k in self.res_kinds]
         return self.s_scale, v_scale, 1.0 / np.concatenate([self.s_scale, res_scale])
@@ -241,9 +279,9 @@ class MultipleShooting:
         if like is not None and like.ns == ns and like.m == m:
             self.s_scale = like.s_scale
         else:
-            self.s_scale = np.maximum(np.max(np.abs(np.hstack(
-                [self._guess["S"], p.prepared.state[:, None]])), axis=1), 1e-12)
-            self.s_scale[act.layout.x] = 1.0     # fractions live in [0, 1]; the guess may
+            self.s_scale = np.maximum(np.max(np.abs(self._shooting(np.hstack(
+                [self._guess["S"], p.prepared.state[:, None]]))), axis=1), 1e-12)
+            self.s_scale[self.lay.x] = 1.0       # fractions live in [0, 1]; the guess may
             # leave some at exactly 0, whose own scale would magnify every later change
         head = self.head = 1 + 2 * m           # u, H[m], M[m] before s_next in v
         nv = self.nv = head + ns
@@ -251,15 +289,16 @@ class MultipleShooting:
         self._nc = nc
         stage, jac = self._stage_functions()
 
-        w = ca.MX.sym("w", nv * N)
-        V = ca.reshape(w, nv, N)
+        n_extra = self._extra_variables()
+        w = ca.MX.sym("w", nv * N + n_extra)
+        V = ca.reshape(w[:nv * N], nv, N)
         sc, vc, rc = self._scales()
         Vu = V * ca.repmat(ca.DM(vc), 1, N)             # in the model's units
-        SPu = ca.horzcat(ca.DM(p.prepared.state), Vu[head:, :-1])
+        SPu = ca.horzcat(ca.DM(self._shooting(p.prepared.state)), Vu[head:, :-1])
         S = Vu[head:, :]
         U = V[0, :]
         C_full = np.zeros((1, ns))
-        C_full[0, act.layout.z] = p.C_out
+        C_full[0, self.lay.z] = p.C_out
         C_full = ca.sparsify(ca.DM(C_full))      # structural zeros: a sparse cost Hessian
         # the output gain, an NLP parameter (``solve(output_gain=...)``): the design with
         # its force scaled, to which its structure and sensor states are proportional
@@ -270,33 +309,38 @@ class MultipleShooting:
         f = J / self.J_scale
         extra = []                               # cheap constraints, differentiated by CasADi
         if self.rms_in_nlp:
-            extra.append(p.mean_square_current(S[act.layout.i, :]))
+            extra.append(p.mean_square_current(S[self.lay.i, :]))
         g_stage = ca.vec(codegen.mapped(stage, N)(SPu, Vu) * ca.repmat(ca.DM(rc), 1, N))
         g_extra = ca.vertcat(*extra)
-        g_all = ca.vertcat(g_stage, g_extra)
+        coupling = self._coupling(w, V, Vu)
+        g_coupling = coupling[0] if coupling else ca.MX(0, 1)
+        g_all = ca.vertcat(g_stage, g_coupling, g_extra)
+        n_eq = self._n_eq = nc * N + g_coupling.numel()     # equality rows, before the rms row
 
         # Jacobian: stage k's rows touch s[k] (tail of v[k-1]) and v[k], a contiguous range
         cz = np.concatenate([sc, vc])
         blocks = ca.horzsplit(codegen.mapped(jac, N)(SPu, Vu) * self._scaled_like(jac.sparsity_out(0), rc, cz, N), nz)
-        rows = [ca.horzcat(blocks[0][:, ns:], ca.MX(nc, (N - 1) * nv))]
+        rows = [ca.horzcat(blocks[0][:, ns:], ca.MX(nc, (N - 1) * nv + n_extra))]
         for k in range(1, N):
             start = (k - 1) * nv + head
-            rows.append(ca.horzcat(ca.MX(nc, start), blocks[k], ca.MX(nc, N * nv - start - nz)))
-        jac_g = ca.vertcat(ca.vertcat(*rows), ca.jacobian(g_extra, w))
+            rows.append(ca.horzcat(ca.MX(nc, start), blocks[k],
+                                   ca.MX(nc, N * nv + n_extra - start - nz)))
+        jac_g = ca.vertcat(ca.vertcat(*rows), *([coupling[1]] if coupling else []),
+                           ca.jacobian(g_extra, w))
         self.jac_g = ca.Function("nlp_jac_g", [w, ca.MX.sym("p")], [g_all, jac_g],
                                  ["x", "p"], ["g", "jac_g_x"])
 
         # Hessian of the Lagrangian: the cost's and the rms-current bound's (convex),
         # differentiated by CasADi; the exact Hessian adds the dynamics' curvature
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_all.numel())
-        lagrangian_cheap = lam_f * f + ca.dot(lam_g[nc * N:], g_extra)
+        lagrangian_cheap = lam_f * f + ca.dot(lam_g[n_eq:], g_extra)
         self._hessian_parts = (w, gain, SPu, Vu, lam_f, lam_g, ca.hessian(lagrangian_cheap, w)[0])
         self.hessian = act.cfg.ocp.hessian
 
         self.nlp = {"x": w, "p": gain, "f": f, "g": g_all}
-        self._lam_size = nc * N + (p.current_rms is not None)   # see solve()
-        self.lbg = np.concatenate([np.zeros(nc * N), -np.inf * np.ones(len(extra))])
-        self.ubg = np.concatenate([np.zeros(nc * N),
+        self._lam_size = n_eq + (p.current_rms is not None)   # see solve()
+        self.lbg = np.concatenate([np.zeros(n_eq), -np.inf * np.ones(len(extra))])
+        self.ubg = np.concatenate([np.zeros(n_eq),
                                    [p.current_rms ** 2] if extra else np.zeros(0)])
         lb, ub = -np.inf * np.ones((nv, N)), np.inf * np.ones((nv, N))
         lb[0], ub[0] = -p.u_max, p.u_max
@@ -308,14 +352,18 @@ class MultipleShooting:
         if window is not None:
             H_lo, H_hi = max(H_lo, window[0]), min(H_hi, window[1])
         lb[1:1 + m], ub[1:1 + m] = H_lo / FIELD_SCALE, H_hi / FIELD_SCALE
-        i_row = head + act.layout.i
-        lb[i_row] = -p.current_peak / self.s_scale[act.layout.i]
-        ub[i_row] = p.current_peak / self.s_scale[act.layout.i]
-        self.lbw, self.ubw = lb.ravel("F"), ub.ravel("F")
+        i_row = head + self.lay.i
+        lb[i_row] = -p.current_peak / self.s_scale[self.lay.i]
+        ub[i_row] = p.current_peak / self.s_scale[self.lay.i]
+        self.lbw = np.concatenate([lb.ravel("F"), -np.inf * np.ones(n_extra)])
+        self.ubw = np.concatenate([ub.ravel("F"), np.inf * np.ones(n_extra)])
         ip = act.cfg.ocp.ipopt
         opts = {"ipopt.max_iter": ip.max_iter, "ipopt.tol": ip.tol,
                 "ipopt.mu_strategy": ip.mu_strategy, "ipopt.print_level": ip.print_level,
                 "print_time": False, "ipopt.sb": "yes",
+                # no multipliers of the output gain: nothing uses them, and the condensed
+                # coupling constraints have only the derivatives given to IPOPT
+                "calc_lam_p": False,
                 "jac_g": self.jac_g, "hess_lag": self.hessian_function(self.hessian == "exact"),
                 # MUMPS: METIS ordering (ICNTL(7) = 5; per iteration at 1 kHz, 25 / 105 /
                 # 205 samples: 105 / 260 / 540 ms against AMD's 114 / 314 / 931 ms) and
@@ -343,7 +391,11 @@ class MultipleShooting:
         w, gain, SP, V, lam_f, lam_g, H = self._hessian_parts
         if exact:
             N = self.problem.N
-            H = H + self._stage_hessian(SP, V, lam_g[:self._nc * N], N)
+            n_stage = self._nc * N
+            H = H + self._stage_hessian(SP, V, lam_g[:n_stage], N)
+            coupled = self._coupling_hessian(w, lam_g[n_stage:self._n_eq])
+            if coupled is not None:
+                H = H + coupled
         return ca.Function("nlp_hess_l", [w, gain, lam_f, lam_g], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
@@ -372,7 +424,8 @@ class MultipleShooting:
                 block = hb[0][ns:, ns:] if k == 0 else hb[k]
                 parts += [ca.MX(start - size, start - size), block]
                 size = start + block.size1()
-            parts.append(ca.MX(N * nv - size, N * nv - size))
+            rest = N * nv + self._extra_variables() - size
+            parts.append(ca.MX(rest, rest))
             parity.append(ca.diagcat(*parts))
         return parity[0] + parity[1]
 
@@ -468,6 +521,7 @@ class MultipleShooting:
         solve_s = time.perf_counter() - t0
         stats = {**stats, "hessian_phases": phases}
         U, S, H, Y = (np.array(v) for v in self._unpack(sol["x"]))
+        S = self._full_states(S, np.array(sol["x"]).ravel())
         s0 = p.prepared.state
         i = np.concatenate([[s0[act.layout.i]], S[act.layout.i]])
         y0 = (p.C_out @ s0[act.layout.z]).item()
@@ -489,7 +543,7 @@ class MultipleShooting:
             cost=float(sol["f"]) * self.J_scale, build_s=self.build_s, solve_s=solve_s,
             percent_rms_error=error,
             reference_achieved=judged <= act.cfg.ocp.acceptable_error_percent, stats=stats,
-            method="direct multiple shooting (IPOPT, " + used + " Hessian), " + (
+            method=self.label + " (IPOPT, " + used + " Hessian), " + (
                 "field input, voltage by (32)" if self.field_route else "voltage input") + (
                 f", force scaled by {output_gain:.6g}" if output_gain != 1.0 else ""),
             **replay,
@@ -498,7 +552,7 @@ class MultipleShooting:
         if p.current_rms is None or self.rms_in_nlp or p.keeps_rms_current(i, rtol=0.0):
             return result
         # above the rms bound without it: again from here, with it
-        bounded = MultipleShooting(p, scale_like=self, rms_in_nlp=True)
+        bounded = type(self)(p, scale_like=self, rms_in_nlp=True)
         again = bounded.solve(result, output_gain, hessian)
         return replace(again, build_s=self.build_s + bounded.build_s,
                        solve_s=solve_s + again.solve_s,
@@ -525,7 +579,3 @@ def _harmonic(y, w, t) -> complex:
     c = np.linalg.lstsq(A, y[keep], rcond=None)[0]
     return c[0] + 1j * c[1]
 
-
-def solve(problem: TrackingProblem, warm: OCPResult | None = None) -> OCPResult:
-    """Build and solve a tracking problem by direct multiple shooting."""
-    return MultipleShooting(problem).solve(warm)
