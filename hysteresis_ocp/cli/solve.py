@@ -18,6 +18,7 @@ from .. import io
 from ..experiment import plots
 from ..ocp.continuation import solve_with_continuation
 from ..ocp.indirect import Indirect
+from ..ocp.methods import DIRECT, METHODS
 from ..ocp.problem import tracking_problem
 from ..ocp.progress import LOG
 from ..plant.protocol import magnetization_voltage
@@ -51,8 +52,10 @@ def add_parser(sub) -> None:
                         "ocp.input), or the field as the paper does and reconstruct the "
                         "voltage by (32); summary.json then also reports that voltage's "
                         "error replayed on the design model")
-    p.add_argument("--method", choices=["direct", "indirect"], default="direct",
-                   help="direct multiple shooting with IPOPT (default), or the paper's "
+    p.add_argument("--method", choices=sorted(METHODS), default=None,
+                   help="condensed multiple shooting with IPOPT (the HEM's fractions "
+                        "condensed out), full multiple shooting (every fraction a state), "
+                        "both direct (default: ocp.method, condensed), or the paper's "
                         "indirect method (adjoint sweeps, L-BFGS-B on the field; field input "
                         "only, the DAC range and rms current only checked on the result, no "
                         "continuation); summary.json then holds its iteration history")
@@ -79,7 +82,7 @@ def default_folder(args) -> str:
         parts.append(f"{args.periods:g}p")
     if args.amplitude is not None:
         parts.append(f"{args.amplitude:g}um")
-    parts += [v for v in (args.input, "indirect" if args.method == "indirect" else None) if v]
+    parts += [v for v in (args.input, args.method) if v]
     if args.window is not None:
         parts.append(f"w{args.window}")
     if args.set:
@@ -131,6 +134,8 @@ def run(args) -> int:
                               f"--window {args.window}")
     check_frequency(args.freq, cfg.rig.sample_rate_Hz)
     indirect = args.method == "indirect"
+    if args.method in DIRECT:
+        cfg = override_config(cfg, [f"ocp.method={args.method}"], "--method")
     route = args.input or ("field" if indirect else cfg.ocp.input)
     if indirect and route != "field":
         raise InputError(f"--method indirect --input {route}: the indirect method optimizes "

@@ -290,6 +290,16 @@ class OCP(Section):
         "(time linear in the horizon, close to but not the full-horizon optimum; "
         "docs/ocp.md, 'Long horizons'; e.g. 100); voltage input without continuation only, "
         "the others solve one NLP; null (default): one NLP over the whole horizon")
+    method: Literal["condensed", "full"] = Field(
+        "condensed", description="transcription of the direct method: 'condensed' keeps the "
+        "HEM's moment fractions out of the NLP (functions of the field history, their "
+        "derivatives chained in closed form; docs/ocp.md, 'Methods'), 'full' keeps every "
+        "fraction as a shooting state")
+    condensing_block_samples: Optional[int] = Field(
+        50, ge=1, le=100000, description="condensed method: the fractions become NLP "
+        "variables again every this many samples, so that the dense coupling blocks stay "
+        "this wide and the time grows linearly with the horizon (docs/ocp.md, 'Methods'); "
+        "null: one block over the whole horizon")
     window_overlap_samples: int = Field(50, ge=0, description="samples each window "
                                         "optimizes beyond the ones it keeps (50 = 5 ms: "
                                         "cost within 0.6 % of the full solve at 1 kHz, "

@@ -40,7 +40,7 @@ from ..errors import InputError, check_frequency, sample_count
 from ..fit import Parameters
 from ..ocp import tracking_problem
 from ..ocp.continuation import solve_with_continuation, stage_configs
-from ..ocp.direct import MultipleShooting
+from ..ocp.methods import transcribe
 from ..ocp.windows import solve_tracking
 from ..plant import Actuator
 from ..plant.actuator import sensor_noise
@@ -353,8 +353,8 @@ def _solve_design(design: ActuatorConfig, problem, unit: dict, warm=None):
     if len(stage_configs(design)) > 1:
         return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
                                        unit["periods"]).result, None
-    if warm is not None and warm[1] is not None:     # (MultipleShooting checks the shape)
-        ms = MultipleShooting(problem, scale_like=warm[1])
+    if warm is not None and warm[1] is not None:     # (the transcription checks the shape)
+        ms = transcribe(problem, scale_like=warm[1])
         return ms.solve(warm[0]), ms
     return solve_tracking(problem)
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 from ..config.loader import ConfigError, validate_config
 from ..config.schema import ActuatorConfig
 from .direct import MultipleShooting
+from .methods import transcribe
 from .problem import TrackingProblem, tracking_problem
 from .result import OCPResult
 from .windows import solve_tracking
@@ -71,8 +72,8 @@ def solve_with_continuation(cfg: ActuatorConfig, freq: float, amplitude: float |
     prev = result = None
     stages = []
     for w, c in configs:
-        ms = MultipleShooting(tracking_problem(c, freq, amplitude, periods, route=route),
-                              scale_like=prev)
+        ms = transcribe(tracking_problem(c, freq, amplitude, periods, route=route),
+                        scale_like=prev)
         result = ms.solve(warm=result)
         stages.append((w, result))
         if progress:

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..metrics import percent_rms_error
 from .direct import MultipleShooting
+from .methods import transcribe
 from .problem import TrackingProblem
 from .result import OCPResult
 
@@ -49,7 +50,7 @@ def solve_in_windows(problem: TrackingProblem, samples: int, overlap: int,
     status, success = "Solve_Succeeded", True
     bounds = window_bounds(p.N, samples, overlap)
     for j, (start, end, kept) in enumerate(bounds):
-        r = MultipleShooting(p.window(start, end, state)).solve()
+        r = transcribe(p.window(start, end, state)).solve()
         windows.append({"start": start, "end": end, "kept": kept, "status": r.status,
                         "iterations": r.iterations, "build_s": r.build_s, "solve_s": r.solve_s,
                         "hessian_phases": r.stats["hessian_phases"]})
@@ -83,7 +84,7 @@ def solve_in_windows(problem: TrackingProblem, samples: int, overlap: int,
         cost=cost, build_s=sum(w["build_s"] for w in windows),
         solve_s=sum(w["solve_s"] for w in windows), percent_rms_error=error,
         reference_achieved=success and error <= act.cfg.ocp.acceptable_error_percent,
-        method=f"direct multiple shooting (IPOPT, {act.cfg.ocp.hessian} Hessian) in "
+        method=f"{act.cfg.ocp.method} multiple shooting (IPOPT, {act.cfg.ocp.hessian} Hessian) in "
                f"{len(bounds)} windows of {samples} kept + {overlap} overlap samples, "
                "voltage input",
         stats={"windows": windows})
@@ -98,5 +99,5 @@ def solve_tracking(problem: TrackingProblem, progress=None) -> tuple[OCPResult, 
     if (o.window_samples is not None and problem.input == "voltage"
             and problem.N > o.window_samples + o.window_overlap_samples):
         return solve_in_windows(problem, o.window_samples, o.window_overlap_samples, progress), None
-    ms = MultipleShooting(problem)
+    ms = transcribe(problem)
     return ms.solve(), ms
