@@ -1,24 +1,26 @@
-"""Speed of the direct solver (issue 3): build and solve time, iterations and NLP size at
-the paper's frequencies, growth with the horizon, warm starts through a sweep, and the
-whole `hocp solve --freq 1000 --periods 10` from process start to files written.
+"""Speed of the direct methods, side by side in one run: the full transcription (every
+moment fraction a shooting state) and the condensed one (the default), on the paper's
+frequencies, horizons, Table 3's 100 Hz case, warm starts and the whole `hocp solve`
+from process start to files written.
 
-Run:  python benchmarks/ocp_speed.py [--config oty77.yaml]
-          [--parts paper,horizon,windows,warm,cli,rms] [--periods 10,20]
-          [--freqs 1000,300] [--set ocp.output=measurement --set ocp.ipopt.mu_strategy=monotone]
+Run:  python benchmarks/ocp_speed.py [--config oty77.yaml] [--methods full,condensed]
+          [--parts paper,horizon,table3,warm,cli] [--repeat 3] [--periods 2,5,10,20]
+          [--freqs 1000,300] [--set KEY=VALUE ...]
 
-``--set KEY=VALUE`` (repeatable; the value is read as YAML) changes the config of the
-paper, horizon, warm and rms parts, so the comparisons in docs/ocp.md are one command
-each; ``--freqs`` picks paper frequencies. ``rms`` (not in the default parts) solves the
-paper cases with the rms-current bound in the NLP from the start and as it enters by
-default, only if a solution exceeds it (docs/ocp.md, "The problem").
-
-Targets (issue 3): the 1 kHz, 10-period case under 2 s from process start; solve time
-at most linear in the horizon; warm starts cutting iterations. The script prints what it
-measures; it asserts nothing.
+Times are CPU-time medians over ``--repeat`` runs (``time.process_time`` of this
+process for the solves; for the command, its child's user + system time from
+``resource.getrusage``, and its wall time). ``--set KEY=VALUE`` (repeatable; the value is
+read as YAML) changes the config of every part but ``table3``, which is always the rod
+design model tracking the measurement (what ``experiments/table3.yaml`` solves).
+``rms`` (not in the default parts) solves the paper cases with the rms-current bound in
+the NLP from the start and as it enters by default, only if a solution exceeds it. The
+script prints what it measures; it asserts nothing.
 """
 from __future__ import annotations
 
 import argparse
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -26,133 +28,124 @@ import time
 
 from hysteresis_ocp.config import load_config
 from hysteresis_ocp.config.loader import override_config
-from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
-from hysteresis_ocp.ocp.windows import solve_in_windows, solve_tracking
+from hysteresis_ocp.ocp import tracking_problem, transcribe
 
 PAPER = [(100, 4.25), (200, 4.25), (300, 4.25), (500, 4.25), (700, 4.25), (1000, 10)]
+HEAD = (f"{'case':>24s} {'method':>9s} {'N':>5s} {'vars':>6s} {'build s':>7s} {'solve s':>7s} "
+        f"{'iter':>4s} {'cost':>12s} {'error %':>9s}  status")
 
 
-def row(label, N, r, ms=None):
-    """One result; ``ms`` (the transcription) gives the NLP size, absent for windows."""
-    size = f"{ms.lbw.size:7d}" if ms is not None else f"{'windows':>7s}"
-    print(f"{label:>22s} {N:6d} {size} {r.build_s:7.1f} {r.solve_s:8.1f} "
-          f"{r.iterations:5d} {1e3 * r.solve_s / max(r.iterations, 1):8.0f} "
-          f"{r.percent_rms_error:9.2e}  {r.status}", flush=True)
+def solve_timed(problem, method, repeat, **options):
+    """(transcription, result, build CPU s, solve CPU s): medians over ``repeat`` builds
+    and solves (a build includes the initial guess's simulation)."""
+    builds, solves = [], []
+    for _ in range(repeat):
+        t0 = time.process_time()
+        ms = transcribe(problem, method=method, **options)
+        t1 = time.process_time()
+        r = ms.solve()
+        solves.append(time.process_time() - t1)
+        builds.append(t1 - t0)
+    return ms, r, statistics.median(builds), statistics.median(solves)
+
+
+def row(label, method, problem, ms, r, build, solve):
+    print(f"{label:>24s} {method:>9s} {problem.N:5d} {ms.lbw.size:6d} {build:7.2f} {solve:7.2f} "
+          f"{r.iterations:4d} {r.cost:12.6e} {r.percent_rms_error:9.2e}  {r.status}", flush=True)
+
+
+def compare(label, problem, methods, repeat, **options):
+    for m in methods:
+        row(label, m, problem, *solve_timed(problem, m, repeat, **options))
 
 
 def main():
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--config", default="oty77.yaml")
-    a.add_argument("--parts", default="paper,horizon,windows,warm,cli",
-                   help="comma-separated subset of paper,horizon,windows,warm,cli,rms")
+    a.add_argument("--methods", default="full,condensed")
+    a.add_argument("--parts", default="paper,horizon,table3,warm,cli",
+                   help="comma-separated subset of paper,horizon,table3,warm,cli,rms")
+    a.add_argument("--repeat", type=int, default=3)
     a.add_argument("--freqs", help="comma-separated paper frequencies (Hz) for --parts paper")
     a.add_argument("--periods", help="comma-separated horizons in periods at 1 kHz for "
-                   "--parts horizon (default 2,5,10,20) and windows (default 10,20,40)")
+                   "--parts horizon (default 2,5,10,20)")
     a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="config override, e.g. ocp.ipopt.mu_strategy=monotone (repeatable)")
+                   help="config override, e.g. ocp.condensing_block_samples=100 (repeatable)")
     args = a.parse_args()
-    parts = set(args.parts.split(","))
-    cfg = load_config(args.config)
-    cfg = override_config(cfg, args.set)
+    parts, methods = set(args.parts.split(",")), args.methods.split(",")
+    cfg = override_config(load_config(args.config), args.set)
     cases = PAPER if args.freqs is None else [
         c for c in PAPER if c[0] in {float(f) for f in args.freqs.split(",")}]
-    head = (f"{'case':>22s} {'N':>6s} {'vars':>7s} {'build s':>7s} {'solve s':>8s} {'iter':>5s} "
-            f"{'ms/iter':>8s} {'error %':>9s}  status")
-    print(f"config {cfg.name}, {cfg.numerics.substeps} substeps")
+    print(f"config {cfg.name}, {cfg.numerics.substeps} substeps, condensing blocks of "
+          f"{cfg.ocp.condensing_block_samples} samples; CPU-time medians of {args.repeat}")
     if "paper" in parts:
-        paper(cfg, head, cases)
-    periods = None if args.periods is None else [float(x) for x in args.periods.split(",")]
+        print("\nPaper frequencies (30 um):\n" + HEAD)
+        for f, per in cases:
+            compare(f"{f} Hz, {per:g} periods", tracking_problem(cfg, f, periods=per),
+                    methods, args.repeat)
     if "horizon" in parts:
-        horizon(cfg, head, periods or (2, 5, 10, 20))
-    if "windows" in parts:
-        windows(cfg, periods or (10, 20, 40))
+        print("\nHorizon at 1 kHz:\n" + HEAD)
+        for per in [float(x) for x in (args.periods or "2,5,10,20").split(",")]:
+            compare(f"1 kHz, {per:g} periods", tracking_problem(cfg, 1000, periods=per),
+                    methods, args.repeat)
+    if "table3" in parts:
+        rod = override_config(load_config("oty77-rod.yaml"), ["ocp.output=measurement"])
+        print("\nTable 3's 100 Hz case (rod design model, measured output):\n" + HEAD)
+        compare("100 Hz, 4.25 periods", tracking_problem(rod, 100), methods, args.repeat)
     if "warm" in parts:
-        warm(cfg, head)
-    if "cli" in parts:
-        cli(args.config)
+        warm(cfg, methods)
     if "rms" in parts:
-        rms(cfg, head, cases)
+        print("\nThe rms-current bound in the NLP from the start, and only when exceeded:\n" + HEAD)
+        for f, per in cases:
+            p = tracking_problem(cfg, f, periods=per)
+            for label, in_nlp in (("in the NLP", True), ("when exceeded", False)):
+                compare(f"{f} Hz, {label}", p, methods, args.repeat, rms_in_nlp=in_nlp)
+    if "cli" in parts:
+        cli(args.config, methods, args.repeat)
 
 
-def paper(cfg, head, cases):
-    """As hocp solve does it: one NLP, or windows if the config sets ocp.window_samples."""
-    print("\nPaper frequencies (30 um):")
-    print(head)
-    for f, per in cases:
-        p = tracking_problem(cfg, f, periods=per)
-        r, ms = solve_tracking(p)
-        row(f"{f} Hz, {per:g} periods", p.N, r, ms)
+def warm(cfg, methods):
+    print("\nWarm start through an amplitude sweep at 1 kHz (same shape, 2 periods):\n" + HEAD)
+    for m in methods:
+        prev = prev_ms = None
+        for amp in (26e-6, 28e-6, 30e-6, 32e-6):
+            p = tracking_problem(cfg, 1000, amplitude=amp, periods=2)
+            t0 = time.process_time()
+            ms = transcribe(p, scale_like=prev_ms, method=m)
+            t1 = time.process_time()
+            cold = ms.solve()
+            row(f"{amp * 1e6:g} um cold", m, p, ms, cold, t1 - t0, time.process_time() - t1)
+            if prev is not None:
+                t1 = time.process_time()
+                r = ms.solve(warm=prev)
+                row(f"{amp * 1e6:g} um warm", m, p, ms, r, 0.0, time.process_time() - t1)
+            prev, prev_ms = cold, ms
 
 
-
-def horizon(cfg, head, periods):
-    print("\nHorizon at 1 kHz (solve time per sample should stay flat):")
-    print(head)
-    for per in periods:
-        ms = MultipleShooting(tracking_problem(cfg, 1000, periods=per))
-        row(f"1 kHz, {per:g} periods", ms.problem.N, ms.solve(), ms)
-
-
-
-def windows(cfg, periods):
-    """Long horizons in windows (ocp.window_samples, default 100 kept + 50 overlap): time
-    per sample against the horizon, and the cost against one NLP up to 20 periods."""
-    samples = cfg.ocp.window_samples or 100
-    overlap = cfg.ocp.window_overlap_samples
-    print(f"\nWindows of {samples} kept + {overlap} overlap samples at 1 kHz:")
-    print(f"{'case':>22s} {'N':>6s} {'windows':>7s} {'solve s':>8s} {'iter':>5s} "
-          f"{'ms/sample':>9s} {'cost/full':>9s} {'error %':>9s}  status")
-
-    def line(label, p, r, n_windows, ratio=""):
-        print(f"{label:>22s} {p.N:6d} {n_windows:>7} {r.solve_s:8.1f} {r.iterations:5d} "
-              f"{1e3 * r.solve_s / p.N:9.0f} {ratio:>9s} {r.percent_rms_error:9.2e}  {r.status}",
-              flush=True)
-
-    for per in periods:
-        p = tracking_problem(cfg, 1000, periods=per)
-        r = solve_in_windows(p, samples, overlap)
-        full = MultipleShooting(p).solve() if per <= 20 else None
-        ratio = f"{r.cost / full.cost:.3f}" if full is not None and full.success else ""
-        line(f"1 kHz, {per:g} periods", p, r, len(r.stats["windows"]), ratio)
-        if full is not None:
-            line("  one NLP", p, full, "-")
-
-
-
-def warm(cfg, head):
-    print("\nWarm start through an amplitude sweep at 1 kHz (same shape, 2 periods):")
-    print(head)
-    prev = prev_ms = None
-    for amp in (26e-6, 28e-6, 30e-6, 32e-6):
-        ms = MultipleShooting(tracking_problem(cfg, 1000, amplitude=amp, periods=2),
-                              scale_like=prev_ms)
-        cold = ms.solve()
-        row(f"{amp * 1e6:g} um cold", ms.problem.N, cold, ms)
-        if prev is not None:
-            row(f"{amp * 1e6:g} um warm", ms.problem.N, ms.solve(warm=prev), ms)
-        prev, prev_ms = cold, ms
-
-
-
-def rms(cfg, head, cases):
-    print("\nThe rms-current bound in the NLP from the start, and only when exceeded:")
-    print(head)
-    for f, per in cases:
-        p = tracking_problem(cfg, f, periods=per)
-        for label, in_nlp in (("in the NLP", True), ("when exceeded", False)):
-            ms = MultipleShooting(p, rms_in_nlp=in_nlp)
-            row(f"{f} Hz, {label}", p.N, ms.solve(), ms)
-
-
-def cli(config):
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "hysteresis_ocp.cli.main", "solve",
-                               "--config", config, "--freq", "1000", "--periods", "10",
-                               "--out", f"{tmp}/s", "--quiet"], capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-    print(f"\nhocp solve --freq 1000 --periods 10, process start to files written: "
-          f"{wall:.1f} s (exit {proc.returncode}; target 2 s)")
+def cli(config, methods, repeat):
+    """The command from process start to files written: wall and CPU medians (the
+    child's CPU, every thread), warm compiled-model cache (one untimed run first)."""
+    print("\nhocp solve from process start to files written (warm cache):")
+    print(f"{'command':>44s} {'wall s':>7s} {'CPU s':>7s}  exit")
+    for extra in ([], ["--periods", "10"]):
+        for m in methods:
+            cmd = [sys.executable, "-m", "hysteresis_ocp.cli.main", "solve", "--config", config,
+                   "--freq", "1000", *extra, "--method", m, "--quiet", "--force"]
+            walls, cpus = [], []
+            with tempfile.TemporaryDirectory() as tmp:
+                for k in range(repeat + 1):
+                    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+                    t0 = time.perf_counter()
+                    proc = subprocess.run([*cmd, "--out", f"{tmp}/s"], capture_output=True)
+                    wall = time.perf_counter() - t0
+                    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                    if k:                  # the first run may compile: not timed
+                        walls.append(wall)
+                        cpus.append(after.ru_utime - before.ru_utime
+                                    + after.ru_stime - before.ru_stime)
+            label = " ".join(["--freq 1000", *extra, "--method", m])
+            print(f"{label:>44s} {statistics.median(walls):7.2f} {statistics.median(cpus):7.2f}"
+                  f"  {proc.returncode}", flush=True)
 
 
 if __name__ == "__main__":

@@ -12,3 +12,68 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
 
     fig = Figure(figsize=figsize)
     return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
+class FigureWorker:
+    """Draws figures in a child process that imports matplotlib while the parent works.
+
+    Made at the start of a command (before it starts threads), the child loads
+    matplotlib on the other core and waits; ``draw(fn, *args)`` sends it a module-level
+    drawing function and its arguments (pickled), ``close()`` waits until it has drawn
+    everything and says whether it succeeded. Without ``os.fork`` (or with
+    ``HOCP_FIGURES=inline``) the figures are drawn in this process instead.
+    """
+
+    def __init__(self):
+        import os
+
+        self._pid, self._pipe = None, None
+        if not hasattr(os, "fork") or os.environ.get("HOCP_FIGURES") == "inline":
+            return
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:                                    # the child
+            os.close(w)
+            os._exit(_serve(r))
+        os.close(r)
+        self._pid, self._pipe = pid, os.fdopen(w, "wb")
+
+    def draw(self, fn, *args) -> None:
+        """Draw ``fn(*args)`` (in the child, or here without one)."""
+        if self._pipe is None:
+            fn(*args)
+            return
+        import pickle
+
+        pickle.dump((fn, args), self._pipe, protocol=pickle.HIGHEST_PROTOCOL)
+        self._pipe.flush()
+
+    def close(self) -> bool:
+        """Wait for the child; True if every figure was drawn."""
+        import os
+
+        if self._pid is None:
+            return True
+        self._pipe.close()
+        _, status = os.waitpid(self._pid, 0)
+        self._pid = None
+        return os.waitstatus_to_exitcode(status) == 0
+
+
+def _serve(fd: int) -> int:
+    """The worker: import matplotlib, then draw what arrives on ``fd`` until it closes."""
+    import os
+    import pickle
+
+    try:
+        import matplotlib.figure  # noqa: F401  (the import is the point: done while waiting)
+        from matplotlib.backends import backend_agg  # noqa: F401
+        with os.fdopen(fd, "rb") as pipe:
+            while True:
+                try:
+                    fn, args = pickle.load(pipe)
+                except EOFError:
+                    return 0
+                fn(*args)
+    except BaseException:          # noqa: BLE001 - the parent reports a failed figure
+        return 1

@@ -16,6 +16,7 @@ from ..config.loader import deep_merge, override_config
 from ..errors import InputError, check_frequency
 from .. import io
 from ..experiment import plots
+from ..figures import FigureWorker
 from ..ocp.continuation import solve_with_continuation
 from ..ocp.indirect import Indirect
 from ..ocp.methods import DIRECT, METHODS
@@ -128,6 +129,14 @@ def ipopt_progress(quiet: bool):
 
 def run(args) -> int:
     t_start = time.perf_counter()
+    figures = FigureWorker()       # matplotlib loads in a child while the solve runs
+    try:
+        return _run(args, t_start, figures)
+    finally:
+        figures.close()
+
+
+def _run(args, t_start: float, figures: FigureWorker) -> int:
     cfg = override_config(load_config(args.config), args.set)
     if args.window is not None:
         cfg = validate_config(deep_merge(cfg.model_dump(), {"ocp": {"window_samples": args.window}}),
@@ -222,11 +231,14 @@ def run(args) -> int:
         # on the field route, what its reconstructed voltage does, not the field path
         y_shown = r.y if r.y_replay is None else r.y_replay
         label = "predicted" if r.y_replay is None else "voltage (32) replayed"
-        plots.signals(d / "solve.png", r.t, [
+        figures.draw(plots.signals, d / "solve.png", r.t, [
             ("reference", r.reference * 1e6, "µm"), (label, y_shown * 1e6, "µm"),
             ("error", (y_shown - r.reference) * 1e6, "µm"), ("DAC", np.append(r.u, r.u[-1]), "V"),
             ("current", r.i, "A")],
             f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
+        if not figures.close():
+            print(f"hocp solve: solve.png could not be drawn; the data files are written",
+                  file=sys.stderr)
     if not r.success:
         at = problem.bounds_reached(r.u, r.i)
         hint = (f"; its last iterate is at its bounds ({', '.join(at)}), so the reference may "

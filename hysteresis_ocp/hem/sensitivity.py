@@ -80,12 +80,13 @@ class HistorySensitivity:
             h = ca.hessian(e, z)[0]
             out += [h[0, 0], h[0, 1], h[1, 1]]
         k = ca.Function("hem_curv_kernel", [x, H, HI, Hc, w], [ca.vertcat(*out)])
-        xs, Hs = self._symbols()
+        # one kernel compiled and mapped (its second derivatives through the erfcx
+        # branches are long; expanded over the grid they took gcc minutes)
+        k = compile_function(k) if self.compiled else k
+        xs, Hs = ca.MX.sym("x", self.n), ca.MX.sym("H")
         mapped = k.map(self.n)(xs.T, ca.repmat(Hs, 1, self.n), ca.DM(hem.HI).T,
                                ca.DM(hem.Hc).T, ca.DM(hem.weights).T)
-        f = ca.Function("hem_curv_step", [xs, Hs], [ca.vec(mapped.T)])
-        f = f.expand()
-        return compile_function(f) if self.compiled else f
+        return ca.Function("hem_curv_step", [xs, Hs], [ca.vec(mapped.T)])
 
     @cached_property
     def _runner(self) -> Accumulator:

@@ -8,18 +8,18 @@ follows by ``Actuator.substep_given_current``; the DAC voltage u_k is the sample
 coil voltage (32) over the amplifier gain. Eliminating the direct solver's equality
 constraints leaves exactly this reduced cost J(H) (27).
 
-* Forward sweep: one step function (s_k, H_k) -> (s_k+1, u_k, y_k+1), the next state,
-  the sample's DAC voltage and the tracked output, run with ``mapaccum``; the cost is
-  ``TrackingProblem.cost`` of the errors and voltages, the direct solver's own.
-* Backward sweep (the discrete form of (29)-(30)): with a_k = dJ/dy_k+1 and b_k = dJ/du_k
-  of that cost, lam_k = dF/ds^T lam_k+1 + d(a_k y_k+1 + b_k u_k)/ds and
-  g_k = dF/dH^T lam_k+1 + d(a_k y_k+1 + b_k u_k)/dH, one reverse-mode CasADi gradient of
-  lam_k+1' F + a_k y_k+1 + b_k u_k per sample, run backwards with ``mapaccum``.
-  ``adjoint="consistent"`` carries co-states for every state, moment fractions
-  included: the exact gradient of J. ``adjoint="paper"`` drops the fractions' co-states
-  (their rows of lam set to 0 at every sample): B(u) is then a static nonlinearity of
-  the present field, as in (29)-(31), and the fractions' memory is invisible to the
-  gradient.
+* Forward sweep: the substep fields (straight within each sample) drive the HEM
+  (``hem.sensitivity``: the compiled kernel with its closed-form partials), and its
+  magnetizations drive the rest of the plant, a small step function without the
+  fractions (s_k, H_k[m], M_k[m]) -> (s_k+1, u_k, y_k+1), run with ``mapaccum``; the cost
+  is ``TrackingProblem.cost`` of the errors and voltages, the direct solver's own.
+* Backward sweep (the discrete form of (29)-(30)): CasADi's reverse mode through that
+  step's ``mapaccum`` gives dJ/dH and dJ/dM per substep; the fractions' co-states p then
+  follow backwards per kernel, p_t-1 = (dJ/dM_t) dM_t/dx_t-1 + p_t dx_t/dx_t-1, and add
+  p_t dx_t/dH_t to each field's gradient. ``adjoint="consistent"`` carries them: the
+  exact gradient of J. ``adjoint="paper"`` sets them to 0 at every sample boundary: B(u)
+  is then a static nonlinearity of the present field, as in (29)-(31), and the
+  fractions' memory is invisible to the gradient.
 * Quasi-Newton: L-BFGS-B (scipy) on the reduced cost with the adjoint gradient. Chosen
   over Broyden on the stationarity residual g(H) = 0 because J is a scalar to minimize
   (a line search on J globalizes it, Broyden's root finding has no merit function and
@@ -40,6 +40,7 @@ import numpy as np
 from ..errors import InputError
 from ..metrics import percent_rms_error
 from .direct import _harmonic
+from ..hem.sensitivity import HistorySensitivity
 from .problem import FIELD_SCALE, TrackingProblem
 from .result import OCPResult
 
@@ -73,73 +74,75 @@ class Indirect:
         self.max_iter, self.tol, self.rel_tol = max_iter, tol, rel_tol
         act = self.act = problem.actuator
         self.m, self.ns = act.substeps, act.layout.size
-        self._step = self._step_function()
-        self._forward = self._step.mapaccum("indirect_forward", problem.N)
-        self._backward = {a: self._adjoint_function(a).mapaccum(f"indirect_backward_{a}",
-                                                                problem.N)
-                          for a in ADJOINTS}
-        self._cost = self._cost_function()
+        self.sens = HistorySensitivity(act.hem, act.h)
+        L = act.layout
+        self._keep = np.r_[0:4, L.z.start:L.size]
+        self._forward, self._reverse = self._sweep_functions()
         self.J_scale = problem.cost_scale
         self.build_s = time.perf_counter() - t0
 
     # --- model -----------------------------------------------------------------------
     def _step_function(self) -> ca.Function:
-        """(s, H) -> (s_next, u, y): one sample of the field route from plant state s with
-        the end-of-sample field H (A/m): the next state, the sample's DAC voltage (V) and
-        the tracked output at the sample's end (m)."""
+        """(s, H[m], M[m]) -> (s_next, u, y): one sample of the field route from the plant
+        state s without the fractions, with the substeps' fields (A/m) and the HEM's
+        magnetizations at them: the next state, the sample's DAC voltage (V) and the
+        tracked output at the sample's end (m)."""
         act, L, m = self.act, self.act.layout, self.m
-        s0, H = ca.MX.sym("s", self.ns), ca.MX.sym("H")
-        s = s0
-        H0 = act.coil.field(s[L.i])
+        s0 = ca.SX.sym("s", self._keep.size)
+        H, M = ca.SX.sym("H", m), ca.SX.sym("M", m)
+        s = ca.vertcat(s0[:4], ca.DM.zeros(act.hem.n), s0[4:])
         v_coil = 0
         for j in range(m):
-            Hj = H0 + (j + 1) / m * (H - H0)
-            _, M_hem, _ = act.hem.update(s[L.x], Hj, act.h)
-            s, _ = act.substep_given_current(s, Hj, M_hem)
+            s, _ = act.substep_given_current(s, H[j], M[j])
             v_coil += s[L.v_amp] / m          # (32), this substep's share
         u = v_coil / act.cfg.rig.amplifier.gain_V_per_V
         y = ca.mtimes(ca.DM(np.atleast_2d(self.problem.C_out)), s[L.z])
-        return ca.Function("indirect_step", [s0, H], [s, u, y]).expand()
+        return ca.Function("indirect_step", [s0, H, M], [s[self._keep.tolist()], u, y])
 
-    def _cost_function(self) -> ca.Function:
-        """(y, u) -> (J, dJ/dy, dJ/du): the problem's cost of N tracked outputs (m) and
-        DAC voltages (V), and its gradients."""
-        N, p = self.problem.N, self.problem
-        y, u = ca.SX.sym("y", N), ca.SX.sym("u", N)
-        J = p.cost(p.tracking_errors(y), u)
-        return ca.Function("indirect_cost", [y, u], [J, ca.gradient(J, y), ca.gradient(J, u)])
-
-    def _adjoint_function(self, adjoint: str) -> ca.Function:
-        """(lam_next, s, H, a, b) -> (lam, g): one sample of the backward sweep, from
-        CasADi's reverse mode of lam_next' F + a y + b u; ``adjoint="paper"`` zeroes the
-        rows of the moment fractions in lam."""
-        s, H = ca.SX.sym("s", self.ns), ca.SX.sym("H")
-        a, b, lam_next = ca.SX.sym("a"), ca.SX.sym("b"), ca.SX.sym("lam", self.ns)
-        s_next, u, y = self._step(s, H)
-        phi = ca.dot(lam_next, s_next) + a * y + b * u
-        lam = ca.gradient(phi, s)
-        if adjoint == "paper":
-            keep = np.ones(self.ns)
-            keep[self.act.layout.x] = 0.0
-            lam = lam * ca.DM(keep)
-        return ca.Function(f"indirect_adjoint_{adjoint}", [lam_next, s, H, a, b],
-                           [lam, ca.gradient(phi, H)])
+    def _sweep_functions(self):
+        """forward(Hs, Ms) -> (S, u, J) over the horizon, and reverse(Hs, Ms) -> (J,
+        dJ/dHs, dJ/dMs), with Hs, Ms the substeps' fields and magnetizations (m x N)."""
+        p, N, m = self.problem, self.problem.N, self.m
+        run = self._step_function().mapaccum("indirect_forward", N)
+        Hs, Ms = ca.MX.sym("Hs", m, N), ca.MX.sym("Ms", m, N)
+        S, u, y = run(ca.DM(self.problem.prepared.state[self._keep]), Hs, Ms)
+        J = p.cost(p.tracking_errors(y.T), u.T)
+        forward = ca.Function("indirect_sweep", [Hs, Ms], [S, u, J])
+        reverse = ca.Function("indirect_gradient", [Hs, Ms],
+                              [J, ca.gradient(J, Hs), ca.gradient(J, Ms)])
+        return forward, reverse
 
     # --- reduced cost ------------------------------------------------------------------
-    def _sweep(self, H):
-        """Forward sweep: (states at samples 0..N (ns x N+1), DAC voltages (N), cost J and
-        its gradients by the tracked outputs and by the voltages)."""
-        s0 = self.problem.prepared.state
-        S, u, y = (np.array(v) for v in self._forward(s0, np.reshape(H, (1, -1))))
-        u = u.ravel()
-        J, dJ_dy, dJ_du = (np.array(v).ravel() for v in self._cost(y.ravel(), u))
-        return np.hstack([s0[:, None], S]), u, float(J[0]), dJ_dy, dJ_du
+    def _substep_fields(self, H) -> np.ndarray:
+        """Fields at the end of every substep (m x N, A/m): straight within each sample
+        from the field at its start (the last sample's end, or the initial current's)."""
+        p, m = self.problem, self.m
+        H = np.asarray(H, float).ravel()
+        i0 = p.prepared.state[self.act.layout.i]
+        start = np.concatenate([[float(self.act.coil.field(i0))], H[:-1]])
+        frac = (np.arange(1, m + 1) / m)[:, None]
+        return start[None, :] + frac * (H - start)[None, :]
+
+    def _run(self, H):
+        Hs = self._substep_fields(H)
+        run = self.sens.run(self.problem.prepared.state[self.act.layout.x], Hs.ravel("F"))
+        return Hs, run
+
+    def _full_states(self, S, run) -> np.ndarray:
+        """Plant states at samples 0..N from the fraction-free ones and the HEM run."""
+        L, m = self.act.layout, self.m
+        out = np.zeros((L.size, S.shape[1] + 1))
+        out[:, 0] = self.problem.prepared.state
+        out[self._keep, 1:] = S
+        out[L.x, 1:] = run.x[:, m::m]
+        return out
 
     def simulate(self, H) -> tuple[np.ndarray, np.ndarray, float]:
         """(states at samples 0..N (ns x N+1), DAC voltages (N), cost J) for end-of-sample
         fields H (A/m, N values)."""
-        S, u, J, _, _ = self._sweep(H)
-        return S, u, J
+        Hs, run = self._run(H)
+        S, u, J = self._forward(Hs, run.M.reshape(Hs.shape, order="F"))
+        return self._full_states(np.array(S), run), np.array(u).ravel(), float(J)
 
     def cost(self, H) -> float:
         """The reduced cost J(H) (27) of end-of-sample fields H (A/m)."""
@@ -148,13 +151,24 @@ class Indirect:
     def gradient(self, H, adjoint: str | None = None) -> tuple[float, np.ndarray]:
         """(J, dJ/dH) at fields H (A/m), dJ/dH in cost units per A/m, by a forward and a
         backward sweep; ``adjoint`` overrides the solver's variant."""
-        S, _, J, dJ_dy, dJ_du = self._sweep(H)
-        N = self.problem.N
-        back = self._backward[adjoint or self.adjoint]
-        rev = slice(None, None, -1)
-        _, g = back(np.zeros(self.ns), S[:, :N][:, rev], np.reshape(H, (1, -1))[:, rev],
-                    dJ_dy[None, rev], dJ_du[None, rev])
-        return J, np.array(g).ravel()[rev]
+        adjoint = adjoint or self.adjoint
+        Hs, run = self._run(H)
+        m, N = Hs.shape
+        J, gH, gM = (np.array(v) for v in self._reverse(Hs, run.M.reshape(Hs.shape, order="F")))
+        gH, gM = gH.ravel("F"), gM.ravel("F")
+        # the fractions' co-states, backwards through the history
+        p = np.zeros(self.act.hem.n)
+        for t in range(m * N - 1, -1, -1):
+            gH[t] += gM[t] * run.mH[t] + p @ run.b[:, t]
+            p = gM[t] * run.mx[:, t] + p * run.a[:, t]
+            if adjoint == "paper" and t % m == 0:
+                p = np.zeros_like(p)       # no memory across samples
+        # substep fields -> end-of-sample fields: H_k enters sample k and the next one
+        G = gH.reshape((m, N), order="F")
+        frac = np.arange(1, m + 1) / m
+        g = G.T @ frac
+        g[:-1] += G[:, 1:].T @ (1 - frac)
+        return J.item(), g
 
     # --- solve -------------------------------------------------------------------------
     def field_bounds(self) -> tuple[float, float]:
