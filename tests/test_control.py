@@ -13,6 +13,7 @@ from conftest import variant
 from hysteresis_ocp.control import ClosedLoop, PIGains
 from hysteresis_ocp.control import design as D
 from hysteresis_ocp.control.pi import pi_frequency_response, pi_response
+from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.chain import quantize
 from hysteresis_ocp.plant.coil import MU0
@@ -222,6 +223,44 @@ def test_perturbation_feedback_reduces_a_mismatched_feedforward_error_by_the_sen
     assert abs(e_hyb / e_ol / S - 1) < 0.01
 
 
+@pytest.mark.parametrize("output", ["displacement", "measurement"])
+def test_the_hybrid_on_its_own_design_model_feeds_back_nothing(output):
+    """The design model as plant, no noise, no quantization: the plant follows the optimal
+    solution's trajectory, so the perturbation feedback (33) about its predicted
+    measurement stays at zero (to the solver's tolerance) whichever output the input was
+    designed for. Fed back about the reference instead, a design for the true
+    displacement is fought by the sensor chain's lag; for the measurement the two agree."""
+    cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
+                  protocol={"magnetization": None}, ocp={"output": output})
+    act = Actuator(cfg, quantize=False)
+    assert cfg.rig.noise.displacement_V_rms == 0
+    problem = tracking_problem(cfg, 1000, periods=1, actuator=act)
+    sol = MultipleShooting(problem).solve()
+    assert sol.usable, sol.status
+    nominal = problem.predicted_measurement(sol)
+    lead, u_scale = problem.lead_in, np.max(np.abs(sol.u))
+    loop, quiet = ClosedLoop(act), np.zeros((2, problem.N))
+    hyb = loop.run(np.concatenate([np.zeros(lead), problem.reference]), sol.u, PAPER,
+                   "hybrid", noise=quiet, y_nominal=nominal)
+    feedback = hyb["u"][:-1] - sol.u
+    assert np.max(np.abs(feedback)) < 1e-6 * u_scale
+    assert np.max(np.abs(hyb["y_meas"] - nominal)) < 1e-8 * np.ptp(nominal)
+    if output == "displacement":      # the rod follows the design's
+        assert np.max(np.abs(hyb["y"] - sol.y)) < 1e-8 * np.ptp(sol.y)
+    else:                             # the tracked output is the nominal itself
+        assert np.max(np.abs(nominal - sol.y)) < 1e-8 * np.ptp(sol.y)
+    about_r = loop.run(np.concatenate([sol.y[:lead], problem.reference]), sol.u, PAPER,
+                       "hybrid", noise=quiet)
+    fought = np.max(np.abs(about_r["u"][:-1] - sol.u)) / u_scale
+    print(f"\nhybrid on the design model, output {output}: feedback about the nominal "
+          f"{np.max(np.abs(feedback)) / u_scale:.2g}, about the reference {fought:.2g} of max |u*|")
+    if output == "displacement":
+        assert fought > 1e-2            # the sensor lag: 10 deg at 1 kHz
+    else:
+        assert fought < 1e-2 and np.max(np.abs(nominal[lead:] - problem.reference)) \
+            < 1e-3 * np.ptp(problem.reference)
+
+
 # --- command line --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def quick_plant(quick_config):
@@ -324,7 +363,18 @@ def test_track_aligns_a_solved_feedforward_with_its_lead_in(quick_plant, tmp_pat
     # what no rig should be driven with is refused, naming the file
     far = edited("far.csv", lambda r: r[3].__setitem__(col["V_dac_V"], "50"))
     assert_clean_error(track(far), str(far), "50 V at row 4, beyond the DAC range")
-    hole = edited("hole.csv", lambda r: r[2].__setitem__(col["y_pred_m"], "nan"))
+    hole = edited("hole.csv", lambda r: r[2].__setitem__(col["y_meas_nominal_m"], "nan"))
+    assert_clean_error(track(hole, "hybrid"), str(hole),
+                       "'y_meas_nominal_m' is not a number at row 3")
+    # a file without the nominal measurement (a user's own): the hybrid feeds back about
+    # the reference, and y_pred_m over the lead-in, and says so once
+    j = col["y_meas_nominal_m"]
+    own = edited("own.csv", lambda r: [row.__delitem__(j) for row in r])
+    p = track(own, "hybrid", out="own")
+    assert p.returncode == 0 and p.stderr.count("no y_meas_nominal_m column") == 1, p.stderr
+    assert json.loads((tmp_path / "own/summary.json").read_text())["feedback_about"] == "reference"
+    hole = edited("hole_own.csv", lambda r: ([row.__delitem__(j) for row in r],
+                                             r[2].__setitem__(col["y_pred_m"], "nan")))
     assert_clean_error(track(hole, "hybrid"), str(hole), "'y_pred_m' is not a number at row 3")
     assert_clean_error(hocp("track", "--freq", "500", "--amplitude", "10", "--controller",
                             "open-loop", "--periods", "nan", "--feedforward", str(short),

@@ -3,9 +3,11 @@ import csv
 import json
 import os
 
+import numpy as np
 import pytest
 
 from conftest import CONFIGS
+from hysteresis_ocp import io
 from test_cli import assert_clean_error, hocp
 
 TINY = {"material": "{grid: {n_coercive: 2, n_interaction: 8}}",
@@ -43,6 +45,18 @@ def test_sweep_writes_tables_and_figures_and_hybrid_beats_pi(tmp_path):
     for name in ("tiny.md", "summary.json", "figure9_tracking.png", "figure10_zoom.png",
                  "figure11_currents.png", "runs/500Hz/pi.csv", "runs/500Hz/ocp.csv"):
         assert (out / name).exists(), name
+    # the hybrid feeds back about the solve's predicted measurement, which (the design
+    # tracking the measurement) is the reference to the solver's tolerance
+    ocp, hyb = (io.read_table(out / f"runs/500Hz/{c}.csv") for c in ("ocp", "hybrid"))
+    np.testing.assert_array_equal(hyb["y_meas_nominal_m"], ocp["y_meas_nominal_m"])
+    tracked = np.isfinite(ocp["r_m"])
+    gap = np.max(np.abs(ocp["y_meas_nominal_m"] - ocp["r_m"])[tracked])
+    assert 0 < gap < 1e-4 * np.ptp(ocp["r_m"][tracked])
+    # the table gives each controller's error on the measured and on the true displacement
+    md = (out / "tiny.md").read_text()
+    for r in rows:
+        assert (f"| {float(r['percent_rms_error_measured']):.3g} | "
+                f"{float(r['percent_rms_error_true']):.3g} |") in md
 
 
 def test_interrupted_sweep_resumes_and_same_seed_gives_same_numbers(tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -172,8 +173,10 @@ def _deg(H):
 TRACK_HELP = """Run a controller on the rig for a sine reference of --freq Hz and --amplitude um
 (after the magnetization protocol, relative to the remnant): PI (26), open loop (the
 --feedforward voltage alone) or hybrid (33)-(34) (--feedforward plus PI perturbation
-feedback with the same gains). --feedforward is a CSV with a V_dac_V column at the rig
-rate (hocp solve's control.csv); its length sets the horizon. Writes track.csv,
+feedback with the same gains, about the nominal measured output: the feedforward file's
+y_meas_nominal_m column, hocp solve's predicted measurement; a file without it, about the
+reference). --feedforward is a CSV with a V_dac_V column at the rig rate (hocp solve's
+control.csv); its length sets the horizon. Writes track.csv,
 summary.json (percent RMS error (35) on the measured and the true displacement) and
 track.png."""
 
@@ -213,6 +216,34 @@ def _refuse_failed_solve(path) -> None:
                          f"{info.get('status')}); a failed solve's input is not used")
 
 
+def _nominal_of(table: dict, ff, r: np.ndarray, n: int, n_lead: int):
+    """The hybrid's nominal measured output from a feedforward file: its y_meas_nominal_m
+    column (hocp solve's predicted measurement), n + 1 values (the last, after the last
+    input, only enters the error column). A file without it (a user's own): None, the
+    feedback is about the reference, and about y_pred_m over a lead-in, which ``r`` then
+    takes; said once on stderr."""
+    col = table.get("y_meas_nominal_m")
+    if col is None:
+        pred = table.get("y_pred_m")
+        if pred is not None and n_lead:
+            _check_finite(pred[:n_lead], ff, "y_pred_m", "in the lead-in (t < 0), ")
+            r[:n_lead] = pred[:n_lead]
+        print(f"hocp track: {ff} has no y_meas_nominal_m column (hocp solve's predicted "
+              "measurement); the hybrid feeds back about the reference instead", file=sys.stderr)
+        return None
+    nominal = np.full(n + 1, np.nan)
+    nominal[:min(col.size, n + 1)] = col[:n + 1]
+    _check_finite(nominal[:n], ff, "y_meas_nominal_m", "")
+    return nominal
+
+
+def _check_finite(values, ff, column: str, where: str) -> None:
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise InputError(f"--feedforward {ff}: column '{column}' is not a number at row "
+                         f"{bad[0] + 2}, {where}where the hybrid feeds back about it")
+
+
 def run_track(args) -> int:
     design, plant = _design_and_plant(args)
     ref = design.ocp.reference
@@ -226,7 +257,7 @@ def run_track(args) -> int:
     if controller != "pi" and args.feedforward is None:
         raise InputError(f"--controller {args.controller}: needs --feedforward CSV")
     gains = _gains(args, design)
-    u_ff = None
+    u_ff = y_nominal = None
     if args.feedforward is not None:
         ff = args.feedforward
         _refuse_failed_solve(ff)
@@ -250,14 +281,8 @@ def run_track(args) -> int:
                 raise InputError(f"--feedforward {ff}: solved for another reference "
                                  f"(its r_m differs from the --freq {args.freq:g} Hz, --amplitude "
                                  f"{amp_um:g} um sine by up to {gap * 1e6:.3g} um)")
-        pred = table.get("y_pred_m")
-        if controller == "hybrid" and pred is not None and n_lead:
-            bad = np.flatnonzero(~np.isfinite(pred[:n_lead]))
-            if bad.size:
-                raise InputError(f"--feedforward {ff}: column 'y_pred_m' is not a number at "
-                                 f"row {bad[0] + 2}, in the lead-in (t < 0), where the hybrid "
-                                 "feeds back about it")
-            r[:n_lead] = pred[:n_lead]
+        if controller == "hybrid":
+            y_nominal = _nominal_of(table, ff, r, n, n_lead)
     else:
         periods = ref.periods if args.periods is None else args.periods
         check_positive(periods, "--periods")
@@ -267,12 +292,14 @@ def run_track(args) -> int:
     folder = io.ResultFolder(args.out or f"results/track-{controller}-{args.freq:g}Hz", args.force)
 
     loop = ClosedLoop(Actuator(plant))
-    res = loop.run(r, u_ff, gains, controller)
+    res = loop.run(r, u_ff, gains, controller, y_nominal=y_nominal)
     s = res.signals
     lead = int(np.sum(t < -1e-12)) if args.feedforward is not None else 0
     summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
                "freq_Hz": args.freq, "amplitude_m": amp_um * 1e-6,
                "samples": int(r.size - 1), "lead_in_samples": lead,
+               "feedback_about": {"pi": "reference", "open_loop": None}.get(
+                   controller, "reference" if y_nominal is None else "y_meas_nominal_m"),
                "gains": gains.as_dict(design.geometry.length_m),
                "percent_rms_error_measured": res.percent_rms_error(True, start=lead),
                "percent_rms_error_true": res.percent_rms_error(False, start=lead),
@@ -280,7 +307,8 @@ def run_track(args) -> int:
                **rig_limits(s, plant, loop.prepared().y_meas_remnant)}
     with folder as out:
         io.write_csv(out / "track.csv", {
-            "t_s": res.t, "r_m": s["r"], "y_meas_m": s["y_meas"], "y_m": s["y"], "e_m": s["e"],
+            "t_s": res.t, "r_m": s["r"], "y_meas_m": s["y_meas"], "y_m": s["y"],
+            "y_meas_nominal_m": s["y_meas_nominal"], "e_m": s["e"],
             "u_V": s["u"], "u_ff_V": s["u_ff"], "V_dac_V": s["V_dac"], "i_A": s["i"]})
         io.write_json(out / "summary.json", summary)
         plots.tracking(out / "track.png", res, f"{plant.name}: {controller}, {args.freq:g} Hz",

@@ -28,7 +28,8 @@ the DAC voltage, held over each 10 kHz sample, that makes the predicted displace
 track A sin(2 pi f t) after the magnetization protocol, within the DAC range, the
 current bound and the coil's rms rating. The drive starts ocp.reference.lead_in_s before
 the reference (rows with t < 0, reference empty). Writes control.csv (t, DAC voltage,
-current, field, predicted displacement, reference), playback.csv (what a real-time board
+current, field, predicted tracked output, predicted measurement y_meas_nominal_m about
+which hocp track's hybrid feeds back, reference), playback.csv (what a real-time board
 plays: the magnetization protocol, then the drive, from t = 0), summary.json (config, solver status,
 iterations, cost, times, percent RMS error by eq. 35 with the square root), control.mat
 and solve.png. Exits with 1 if IPOPT does not converge, or if the predicted error is
@@ -176,9 +177,14 @@ def run(args) -> int:
         n_variables = out.transcription.lbw.size if out.transcription else None
     solver = "L-BFGS-B" if indirect else "IPOPT"
     failed = "did not succeed" if indirect else "did not converge"   # indirect: or left a bound
+    # the nominal measured output (the hybrid's perturbation is taken about it); NaN
+    # for a solve that did not converge, whose input is not used
+    y_meas_nominal = (problem.predicted_measurement(r) if r.success
+                      else np.full(r.t.size, np.nan))
     with folder as d:
         columns = {"t_s": r.t, "V_dac_V": np.append(r.u, np.nan), "i_A": r.i,
-                   "H_A_per_m": r.H, "y_pred_m": r.y, "r_m": r.reference}
+                   "H_A_per_m": r.H, "y_pred_m": r.y, "y_meas_nominal_m": y_meas_nominal,
+                   "r_m": r.reference}
         if r.y_replay is not None:
             columns["y_replay_m"] = r.y_replay
         io.write_csv(d / "control.csv", columns)
@@ -191,6 +197,7 @@ def run(args) -> int:
                                           "drive": np.arange(play.size) >= u_mag.size})
         io.write_mat(d / "control.mat", {"t_s": r.t, "V_dac_V": r.u, "i_A": r.i,
                                        "H_A_per_m": r.H, "y_pred_m": r.y,
+                                       "y_meas_nominal_m": y_meas_nominal,
                                        "r_m": r.reference, "Ts_s": dt,
                                        "V_playback_V": play, "n_protocol": u_mag.size})
         io.write_json(d / "summary.json", {

@@ -3,11 +3,17 @@
 One law covers all three: at sample k the rig measures y_meas,k (ADC, relative to the
 remnant), and the controller commands
 
-    u_k = u*_k + K_P e_k + I_k,    I_k+1 = I_k + K_I dt e_k,    e_k = r_k - y_meas,k,
+    u_k = u*_k + K_P e_k + I_k,    I_k+1 = I_k + K_I dt e_k,    e_k = y*_k - y_meas,k,
 
 to the DAC (which quantizes and saturates it inside the plant step). PI control is
-u* = 0; open loop is K_P = K_I = 0; the hybrid law is both, with (33)'s
-delta u = -K_P (y - r) - K_I int (y - r) being exactly the feedback part above.
+u* = 0 and y* = r, the reference; open loop is K_P = K_I = 0; the hybrid law is both,
+with (33)'s delta u = -K_P (y - y*) - K_I int (y - y*) being exactly the feedback part
+above. Perturbation feedback acts on the deviation from the nominal trajectory, so y* is
+the nominal measured output: what the design model's sensor chain reports along u*
+(``TrackingProblem.predicted_measurement``). It is the reference when the optimal input
+was designed to make the measurement track it, and lags it when the design tracks the
+true displacement (the sensor chain lags the rod); feeding back r - y_meas then would
+fight a correct feedforward.
 
 The closed loop is one CasADi Function per sample (the controller around the plant's own
 compiled ``Actuator.step_function``), run over the horizon with mapaccum runners
@@ -40,9 +46,11 @@ class ClosedLoopResult:
     """A closed-loop run (SI units), one row per sample instant t[k] = k dt, k = 0..n.
 
     ``signals`` holds the plant's OUTPUTS (y and y_meas relative to the remnant) and
-    u (controller command before the DAC, V), u_ff (feedforward, V), r (reference, m) and
-    e (r - y_meas, m); u, u_ff and V_dac at row k act over (t_k, t_k+1], NaN in the last
-    row. ``state`` is the plant state after the last sample."""
+    u (controller command before the DAC, V), u_ff (feedforward, V), r (reference, m),
+    y_meas_nominal (the measured output fed back about, m: the reference unless a
+    nominal was given) and e (the error fed back, y_meas_nominal - y_meas, m); u, u_ff
+    and V_dac at row k act over (t_k, t_k+1], NaN in the last row. ``state`` is the
+    plant state after the last sample."""
 
     controller: str
     gains: PIGains
@@ -76,7 +84,8 @@ class ClosedLoop:
     def step_function(self) -> ca.Function:
         """loop_step(w, r, u_ff, gains, y_off, noise) -> (w_next, out).
 
-        w = [plant state; I_k; y_meas,k relative to the remnant]; gains = [K_P, K_I] in
+        w = [plant state; I_k; y_meas,k relative to the remnant]; r: the output fed back
+        about, y*_k (the reference, or the nominal measured output); gains = [K_P, K_I] in
         SI; y_off: the remnant the rig subtracts from its raw measurement (m);
         out = [u_k, e_k, plant outputs at t_k+1 (raw, as ``OUTPUTS``)]."""
         ns = self.act.layout.size
@@ -106,7 +115,8 @@ class ClosedLoop:
         return self._prepared
 
     def run(self, reference, u_ff=None, gains: PIGains | None = None, controller: str | None = None,
-            prepared: PreparedRig | None = None, noise=None) -> ClosedLoopResult:
+            prepared: PreparedRig | None = None, noise=None,
+            y_nominal=None) -> ClosedLoopResult:
         """Run a controller on the rig after the protocol.
 
         reference: r at t_0..t_n (m, n + 1 values, relative to the remnant, r_0 should
@@ -114,7 +124,10 @@ class ClosedLoop:
         input; None is zero. gains: default the plant config's ``control.pi``.
         controller: "pi" (u_ff must be None), "open_loop" (gains ignored) or "hybrid";
         default: "pi" without u_ff, "hybrid" with it. noise: (2, n) ADC noise (V), default
-        the actuator's seeded stream."""
+        the actuator's seeded stream. y_nominal: the nominal measured output y*_0..y*_n
+        (m, relative to the remnant; ``TrackingProblem.predicted_measurement`` of the
+        optimal solution) about which the hybrid feeds back; None is the reference (PI
+        takes none)."""
         r = np.asarray(reference, float).ravel()
         n = r.size - 1
         if n < 1:
@@ -127,11 +140,17 @@ class ClosedLoop:
             raise InputError("controller 'pi': takes no feedforward (use 'hybrid')")
         if controller != "pi" and u_ff is None:
             raise InputError(f"controller {controller!r}: needs a feedforward u_ff")
+        if controller == "pi" and y_nominal is not None:
+            raise InputError("controller 'pi': feeds back about the reference, takes no y_nominal")
         uff = np.zeros(n) if u_ff is None else np.asarray(u_ff, float).ravel()
         if uff.size != n:
             raise InputError(f"u_ff: {uff.size} samples for a reference of {r.size} "
                              f"(needs one fewer: {n})")
-        for name, a in (("reference", r), ("u_ff", uff)):
+        target = r if y_nominal is None else np.asarray(y_nominal, float).ravel()
+        if target.size != r.size:
+            raise InputError(f"y_nominal: {target.size} samples for a reference of {r.size}")
+        # (y_nominal's last value, after the last input, enters only the error signal)
+        for name, a in (("reference", r), ("u_ff", uff), ("y_nominal", target[:-1])):
             if not np.all(np.isfinite(a)):
                 raise InputError(f"{name}: not finite at sample {int(np.argmin(np.isfinite(a)))} "
                                  "(OCPResult.reference is NaN over the lead-in: pass the "
@@ -145,7 +164,7 @@ class ClosedLoop:
         y_meas0 = self._measured_at_start(prep)
         w0 = np.concatenate([prep.state, [0.0, y_meas0 - prep.y_meas_remnant]])
         tile = lambda v: np.tile(np.reshape(v, (-1, 1)), (1, n))  # noqa: E731
-        W, Y = self.runner.run(w0, r[:-1].reshape(1, -1), uff.reshape(1, -1),
+        W, Y = self.runner.run(w0, target[:-1].reshape(1, -1), uff.reshape(1, -1),
                                tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]),
                                tile(prep.y_meas_remnant), noise)
         first = self.act.outputs_at(prep.state)
@@ -156,7 +175,8 @@ class ClosedLoop:
         sig["y_meas"] = sig["y_meas"] - prep.y_meas_remnant
         held = lambda v: np.append(v, np.nan)  # noqa: E731   one value per interval
         sig["V_dac"] = held(sig["V_dac"][1:])
-        sig.update(u=held(Y[0]), u_ff=held(uff), e=r - sig["y_meas"], r=r)
+        sig.update(u=held(Y[0]), u_ff=held(uff), e=target - sig["y_meas"], r=r,
+                   y_meas_nominal=target)
         return ClosedLoopResult(controller, gains, self.dt * np.arange(n + 1), sig,
                                 np.array(W[:self.act.layout.size, -1]).ravel())
 

@@ -92,16 +92,20 @@ def closed_loop_response(path: Path, f, fs, loops: dict, title: str) -> None:
 
 
 def tracking(path: Path, res, title: str, start: int = 0) -> None:
-    """Reference and measured displacement, tracking error, DAC voltage; the title's
-    error over samples start.. (after a lead-in), as the summary reports it."""
+    """Reference and measured displacement, tracking errors (measured and true), DAC
+    voltage; the title's errors over samples start.. (after a lead-in), as the summary
+    reports them."""
     t = res.t * 1e3
     fig, ax = subplots(3, 1, figsize=(9, 7), sharex=True)
     ax[0].plot(t, res["r"] * 1e6, "k--", lw=1, label="reference")
     ax[0].plot(t, res["y_meas"] * 1e6, lw=1, label="measured")
     ax[0].set_ylabel("displacement (µm)")
     ax[0].legend(fontsize=8)
-    ax[1].plot(t, res["e"] * 1e6, lw=1)
-    ax[1].set_ylabel("r - y_meas (µm)")
+    # the tracking errors (the error fed back, e, is about the nominal measured output)
+    ax[1].plot(t, (res["r"] - res["y_meas"]) * 1e6, lw=1, label="r - y_meas")
+    ax[1].plot(t, (res["r"] - res["y"]) * 1e6, lw=1, label="r - y (true)")
+    ax[1].set_ylabel("error (µm)")
+    ax[1].legend(fontsize=8)
     ax[2].plot(t, res["V_dac"], lw=1, label="DAC")
     if np.any(np.nan_to_num(res["u_ff"])):
         ax[2].plot(t, res["u_ff"], lw=1, label="feedforward")
@@ -109,5 +113,6 @@ def tracking(path: Path, res, title: str, start: int = 0) -> None:
     ax[2].set(ylabel="voltage (V)", xlabel="time (ms)")
     for a in ax:
         a.grid(alpha=0.3)
-    fig.suptitle(f"{title}: {res.percent_rms_error(start=start):.3g} % RMS error")
+    fig.suptitle(f"{title}: RMS error {res.percent_rms_error(start=start):.3g} % measured, "
+                 f"{res.percent_rms_error(False, start=start):.3g} % true")
     _save(fig, path)

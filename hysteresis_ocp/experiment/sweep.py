@@ -340,10 +340,17 @@ def _ocp_record(sol, solved_in: str) -> dict:
             "percent_rms_error_predicted": sol.percent_rms_error, "solved_in": solved_in}
 
 
-def _ocp_columns(sol) -> dict:
-    """A solve as ``ocp.csv``: the input, the predicted current and output, the reference."""
+def _ocp_columns(sol, y_meas_nominal) -> dict:
+    """A solve as ``ocp.csv``: the input, the predicted current and tracked output, the
+    predicted measurement (the hybrid's nominal) and the reference."""
     return {"t_s": sol.t, "V_dac_V": np.append(sol.u, np.nan), "i_A": sol.i,
-            "y_pred_m": sol.y, "r_m": sol.reference}
+            "y_pred_m": sol.y, "y_meas_nominal_m": y_meas_nominal, "r_m": sol.reference}
+
+
+def _nominal(problem, sol):
+    """The solve's predicted measurement (``TrackingProblem.predicted_measurement``), or
+    NaN for a solve that is not used."""
+    return problem.predicted_measurement(sol) if sol.usable else np.full(sol.t.size, np.nan)
 
 
 def _solve_design(design: ActuatorConfig, problem, unit: dict, warm=None):
@@ -360,13 +367,14 @@ def _solve_design(design: ActuatorConfig, problem, unit: dict, warm=None):
 
 
 def _solve(design: ActuatorConfig, problem, unit: dict, loop: ClosedLoop, spec, noise) -> dict:
-    """A group's optimal solve: {"solution", "solved_in"}, and with ``spec.calibration``
+    """A group's optimal solve: {"solution", "y_meas_nominal" (its predicted measurement,
+    about which the hybrid feeds back), "solved_in"}, and with ``spec.calibration``
     the uncalibrated solve, the rig's open-loop run of it (the recording, with ``noise``:
     the group's first unit's, so that it is that unit's uncalibrated open-loop run and the
     same whichever unit of the group solves, as on a resumed sweep), the calibration,
     and the solve on the calibrated design ({"calibration": ...})."""
     sol, ms = _solve_design(design, problem, unit)
-    out = {"solution": sol, "solved_in": unit["id"]}
+    out = {"solution": sol, "y_meas_nominal": _nominal(problem, sol), "solved_in": unit["id"]}
     c = spec.calibration
     if c is None or not sol.usable:
         return out
@@ -384,8 +392,9 @@ def _solve(design: ActuatorConfig, problem, unit: dict, loop: ClosedLoop, spec, 
     if c.method == "output_scale" and ms is not None and not ms.field_route:
         # the design with its force scaled is the design's NLP with the output gain
         # (MultipleShooting.solve): no new transcription, and the first optimum is a
-        # feasible start for it
+        # feasible start for it; its states are the scaled design's
         sol2 = ms.solve(sol, output_gain=cal.result.scale, hessian=c.hessian)
+        problem2 = problem
     else:
         fitted = cal.design
         if c.hessian != fitted.ocp.hessian:
@@ -395,8 +404,9 @@ def _solve(design: ActuatorConfig, problem, unit: dict, loop: ClosedLoop, spec, 
         sol2, _ = _solve_design(fitted, problem2, unit, warm=(sol, ms))
     summary = cal.summary()
     summary["uncalibrated_open_loop"] = run.percent_rms_error(spec.error_on == "measurement", lead)
-    return {**out, "solution": sol2, "calibration": {
-        "nominal": sol, "summary": summary, "recording": recording_columns(run)}}
+    return {**out, "solution": sol2, "y_meas_nominal": _nominal(problem2, sol2), "calibration": {
+        "nominal": sol, "nominal_y_meas": out["y_meas_nominal"], "summary": summary,
+        "recording": recording_columns(run)}}
 
 
 def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
@@ -431,12 +441,13 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 _unit_noise(plant, spec, unit.get("leader", unit["id"]), n)))
             sol = solved["solution"]
             record["ocp"] = _ocp_record(sol, solved["solved_in"])
-            io.write_csv(out / "ocp.csv", _ocp_columns(sol))
+            io.write_csv(out / "ocp.csv", _ocp_columns(sol, solved["y_meas_nominal"]))
             if "calibration" in solved:
                 cal = solved["calibration"]
                 record["calibration"] = {**cal["summary"], "uncalibrated_ocp": _ocp_record(
                     cal["nominal"], solved["solved_in"]), "uncalibrated": {}}
-                io.write_csv(out / "ocp_uncalibrated.csv", _ocp_columns(cal["nominal"]))
+                io.write_csv(out / "ocp_uncalibrated.csv",
+                             _ocp_columns(cal["nominal"], cal["nominal_y_meas"]))
                 io.write_csv(out / "calibration.csv", cal["recording"])
             if sol.usable:
                 u_star = sol.u
@@ -451,21 +462,22 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         # and leaves it in the cache for the others (it costs as much as a solve)
         loop.prepared()
         # the rod rests over the lead-in under PI; the hybrid feeds back about the optimal
-        # trajectory there (its predicted output), and about the reference from t = 0
-        r_rest = np.concatenate([np.zeros(lead), r])
+        # solution's predicted measurement throughout (the perturbation (33) about the
+        # nominal trajectory: the reference only where the design tracks the measurement)
+        ref = np.concatenate([np.zeros(lead), r])
         for ctl in spec.controllers:
             if ctl != "pi" and u_star is None:
                 record["runs"][ctl] = {"status": "failed",
                                        "reason": "no optimal open-loop input: " + record["ocp"]["reason"]}
                 continue
-            ref = r_rest if ctl == "pi" else np.concatenate([sol.y[:lead], r])
-            res = loop.run(ref, None if ctl == "pi" else u_star, gains=gains, controller=ctl,
-                           noise=noise)
+            ff = {} if ctl == "pi" else {"u_ff": u_star, "y_nominal": solved["y_meas_nominal"]}
+            res = loop.run(ref, gains=gains, controller=ctl, noise=noise, **ff)
             t = res.t - lead * loop.dt
             io.write_csv(out / f"{ctl}.csv", {
                 "t_s": t, "r_m": np.where(t >= -1e-12, ref, np.nan), "y_meas_m": res["y_meas"],
                 "y_m": res["y"], "u_V": res["u"], "u_ff_V": res["u_ff"], "V_dac_V": res["V_dac"],
-                "i_A": res["i"], "H_A_per_m": res["H"]})
+                "i_A": res["i"], "H_A_per_m": res["H"],
+                **({} if ctl == "pi" else {"y_meas_nominal_m": res["y_meas_nominal"]})})
             record["runs"][ctl] = {
                 "status": "done",
                 "percent_rms_error": res.percent_rms_error(spec.error_on == "measurement", lead),
@@ -481,8 +493,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 cal["uncalibrated"]["open_loop"] = cal["uncalibrated_open_loop"]
             if "hybrid" in spec.controllers:
                 nominal = solved["calibration"]["nominal"]
-                res = loop.run(np.concatenate([nominal.y[:lead], r]), nominal.u, gains=gains,
-                               controller="hybrid", noise=noise)
+                res = loop.run(ref, nominal.u, gains=gains, controller="hybrid", noise=noise,
+                               y_nominal=solved["calibration"]["nominal_y_meas"])
                 cal["uncalibrated"]["hybrid"] = res.percent_rms_error(
                     spec.error_on == "measurement", lead)
         failed = [c for c, v in record["runs"].items() if v["status"] != "done"]

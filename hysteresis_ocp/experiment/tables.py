@@ -36,6 +36,7 @@ def rows(records: list[dict], spec) -> list[dict]:
                 "controller": ctl, "status": run["status"],
                 "percent_rms_error": _number(run.get("percent_rms_error")),
                 "percent_rms_error_true": _number(run.get("percent_rms_error_true")),
+                "percent_rms_error_measured": _number(run.get("percent_rms_error_measured")),
                 "paper_percent": float("nan") if paper is None else paper,
                 **extra, "reason": run.get("reason", "")})
     return out
@@ -47,18 +48,24 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(table)
-    lines = [f"# {spec.name}: percent RMS tracking error (eq. 35 with the square root, on the "
-             f"{spec.error_on})", "", spec.description.strip(), ""]
-    head = "| run | " + " | ".join(f"{LABELS[c]} | paper" if spec.paper.get(c) else LABELS[c]
-                                  for c in spec.controllers) + " |"
-    ncol = sum(2 if spec.paper.get(c) else 1 for c in spec.controllers)
+    lines = [f"# {spec.name}: percent RMS tracking error (eq. 35 with the square root; "
+             f"designed for and judged on the {spec.error_on})", "", spec.description.strip(),
+             "", "Each controller's error on the measured displacement (what the rig's sensor "
+             "reports) and on the true one (the rod's):", ""]
+    head = "| run | " + " | ".join(
+        f"{LABELS[c]}: measured | true" + (" | paper" if spec.paper.get(c) else "")
+        for c in spec.controllers) + " |"
+    ncol = sum(3 if spec.paper.get(c) else 2 for c in spec.controllers)
     lines += [head, "|---|" + "---|" * ncol]
     for rec in records:
         cells = []
         for c in spec.controllers:
             row = next(r for r in table if r["run"] == rec["id"] and r["controller"] == c)
-            cells.append(f"{row['percent_rms_error']:.3g}" if row["status"] == "done"
-                         else f"failed: {row['reason'][:60]}")
+            if row["status"] == "done":
+                cells += [f"{row[k]:.3g}" for k in ("percent_rms_error_measured",
+                                                    "percent_rms_error_true")]
+            else:
+                cells += [f"failed: {row['reason'][:60]}", ""]
             if spec.paper.get(c):
                 p = row["paper_percent"]
                 cells.append("" if np.isnan(p) else f"{p:g}")
@@ -137,7 +144,8 @@ def read_record(unit_folder: Path, unit: dict) -> dict | None:
         if (not isinstance(run, dict) or run.get("status") not in ("done", "failed")
                 or not isinstance(run.get("reason", ""), str)
                 or not all(number(run.get(k)) for k in ("percent_rms_error",
-                                                        "percent_rms_error_true"))):
+                                                        "percent_rms_error_true",
+                                                        "percent_rms_error_measured"))):
             return None
     if not isinstance(rec.get("reason", ""), str):
         return None

@@ -141,6 +141,19 @@ class TrackingProblem:
         return {"y_replay": y,
                 "replay_percent_rms_error": percent_rms_error(y[self.tracked], self.reference)}
 
+    def predicted_measurement(self, result) -> np.ndarray:
+        """What the design model's sensor chain reports (m, noise-free, relative to the
+        start of the drive, as the closed loop's y_meas) along ``result``'s input, at
+        samples 0..N: the nominal measured output that perturbation feedback (33) acts
+        about. From the result's states; on the field route (its states follow the
+        optimal field, not the voltage (32) it returns) or without states, from its
+        input replayed on the design model."""
+        act, S = self.actuator, result.states
+        if S is None or result.y_replay is not None:
+            S = act.simulate(result.u, s0=self.prepared.state, keep_states=True).states
+        y = (act.C_meas @ S[act.layout.z]).ravel()
+        return y - y[0] if act.cfg.protocol.subtract_remnant else y
+
     def keeps_rms_current(self, i, rtol: float) -> bool:
         """Whether currents i at samples 0..N keep the rms bound to ``rtol`` (no bound:
         True)."""
