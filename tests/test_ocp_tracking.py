@@ -142,6 +142,20 @@ def test_field_route_on_the_real_amplifier_costs_tracking():
     assert np.max(np.abs(field.u)) <= 10.0                  # the DAC range binds (32)'s voltage too
 
 
+def test_the_predicted_measurement_on_the_field_route_is_its_voltage_replayed():
+    """The field route's states follow the optimal field, not the voltage (32) it
+    returns: the nominal measurement is that voltage's, which for a design tracking the
+    measurement is the replay the result already holds, and differs from the field path."""
+    cfg = variant(**SMALL, ocp={"output": "measurement"})
+    problem = tracking_problem(cfg, 1000, periods=1, actuator=Actuator(cfg, quantize=False),
+                               route="field")
+    r = MultipleShooting(problem).solve()
+    assert r.success
+    nominal = problem.predicted_measurement(r)
+    assert nominal[0] == 0 and np.max(np.abs(nominal - r.y_replay)) < 1e-12 * np.ptp(r.y)
+    assert np.max(np.abs(nominal - r.y)) > 1e-3 * np.ptp(r.y)      # the amplifier's lag
+
+
 def test_field_route_keeps_the_dac_range_when_the_reference_needs_more():
     cfg = variant(**SMALL)
     act = Actuator(cfg, quantize=False)

@@ -118,7 +118,9 @@ def test_tables_of_a_stopped_sweep_list_the_cases_not_run(tmp_path):
                  lambda r: r["runs"]["pi"].__setitem__("percent_rms_error", "x"),
                  lambda r: r["ocp"].__setitem__("build_s", "1.5"),
                  lambda r: r.__setitem__("ocp", None),
-                 lambda r: r["runs"]["pi"].__setitem__("reason", 3)):
+                 lambda r: r["runs"]["pi"].__setitem__("reason", 3),
+                 # an older version's hybrid, fed back about the reference
+                 lambda r: r["runs"]["hybrid"].pop("feedback_about")):
         rec = json.loads(json.dumps(good))
         edit(rec)
         (tmp_path / "edited/unit.json").write_text(json.dumps(rec))

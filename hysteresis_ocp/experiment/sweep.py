@@ -485,6 +485,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 "percent_rms_error_measured": res.percent_rms_error(True, lead),
                 "max_abs_i_A": float(np.max(np.abs(res["i"]))),
                 "max_abs_u_V": float(np.nanmax(np.abs(res["u"])))}
+            if ctl == "hybrid":       # (a record without it fed back about the reference)
+                record["runs"][ctl]["feedback_about"] = "y_meas_nominal"
         if "calibration" in record and u_star is not None:
             # what the calibration changed: the uncalibrated input's open-loop run (the
             # recording, with the noise of the unit that solved) and its hybrid run

@@ -140,8 +140,10 @@ def read_record(unit_folder: Path, unit: dict) -> dict | None:
     def number(v, optional=True):
         return (v is None and optional) or (isinstance(v, (int, float)) and not isinstance(v, bool))
 
-    for run in rec["runs"].values():
+    for ctl, run in rec["runs"].items():
         if (not isinstance(run, dict) or run.get("status") not in ("done", "failed")
+                or (ctl == "hybrid" and run.get("status") == "done"
+                    and run.get("feedback_about") != "y_meas_nominal")
                 or not isinstance(run.get("reason", ""), str)
                 or not all(number(run.get(k)) for k in ("percent_rms_error",
                                                         "percent_rms_error_true",
