@@ -110,3 +110,34 @@ def test_rms_bound_output_gain_and_warm_starts_as_in_the_full_transcription():
     assert np.max(np.abs(again.u - first.u)) <= 1e-6 * np.max(np.abs(first.u))
     with pytest.raises(ValueError, match="another shape"):
         ref.solve(first)
+
+
+@pytest.mark.parametrize("cls", [MultipleShooting, Condensed])
+def test_an_interrupted_solve_raises_and_is_never_a_result(cls):
+    """A SIGINT in the middle of IPOPT (here sent by the iteration log at its second
+    iteration) stops the solve: no Gauss-Newton-then-exact continuation, no result."""
+    import logging
+    import os
+    import signal
+
+    from hysteresis_ocp.ocp.progress import LOG
+
+    class Interrupt(logging.Handler):
+        def emit(self, record):
+            self.count = getattr(self, "count", 0) + 1
+            if self.count == 2:
+                os.kill(os.getpid(), signal.SIGINT)
+
+    cfg = variant(**SMALL)
+    ms = cls(tracking_problem(cfg, 1000, periods=1))
+    handler, level = Interrupt(), LOG.level
+    LOG.addHandler(handler)
+    LOG.setLevel(logging.INFO)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            ms.solve()
+    finally:
+        LOG.removeHandler(handler)
+        LOG.setLevel(level)
+    assert handler.count == 2                          # it stopped where it was hit
+    assert ms.solve().success                          # and the transcription still works

@@ -27,10 +27,12 @@ conditions, to IPOPT's tolerance.
 """
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
+import time
 from dataclasses import replace
 from functools import cached_property
-
-import time
 
 import casadi as ca
 import numpy as np
@@ -507,17 +509,21 @@ class MultipleShooting:
             if fresh:               # the guess of a transcription made with scale_like
                 self.build_s += time.perf_counter() - t0
         t0 = time.perf_counter()
-        sol = solver(**args)
-        stats = solver.stats()
-        phases = [{"hessian": hessian, "status": stats["return_status"],
-                   "iterations": int(stats["iter_count"])}]
-        if hessian == "gauss-newton" and not _converged(stats):
-            args.update(x0=sol["x"], lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
-            exact = self._exact_solver()
-            sol = exact(**args)
-            stats = exact.stats()
-            phases.append({"hessian": "exact", "status": stats["return_status"],
-                           "iterations": int(stats["iter_count"])})
+        with _interrupts() as interrupted:
+            sol = solver(**args)
+            stats = solver.stats()
+            _raise_if(interrupted, stats)
+            phases = [{"hessian": hessian, "status": stats["return_status"],
+                       "iterations": int(stats["iter_count"])}]
+            if (hessian == "gauss-newton" and not _converged(stats)
+                    and stats["return_status"] not in _ERRORS):
+                args.update(x0=sol["x"], lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
+                exact = self._exact_solver()
+                sol = exact(**args)
+                stats = exact.stats()
+                _raise_if(interrupted, stats)
+                phases.append({"hessian": "exact", "status": stats["return_status"],
+                               "iterations": int(stats["iter_count"])})
         solve_s = time.perf_counter() - t0
         stats = {**stats, "hessian_phases": phases}
         U, S, H, Y = (np.array(v) for v in self._unpack(sol["x"]))
@@ -559,6 +565,40 @@ class MultipleShooting:
                        iterations=result.iterations + again.iterations,
                        stats={**again.stats, "hessian_phases": phases + [
                            {**ph, "rms_bound": True} for ph in again.stats["hessian_phases"]]})
+
+
+# IPOPT stops that are errors, not a lack of convergence: no other phase goes on from them
+_ERRORS = ("NonIpopt_Exception_Thrown", "User_Requested_Stop", "Internal_Error",
+           "Insufficient_Memory", "Invalid_Option", "Invalid_Problem_Definition",
+           "Unrecoverable_Exception")
+
+
+@contextlib.contextmanager
+def _interrupts():
+    """Record a SIGINT during the solve (IPOPT swallows the KeyboardInterrupt its
+    callbacks raise and stops with NonIpopt_Exception_Thrown); only in the main thread,
+    where Python delivers signals."""
+    hit: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hit
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum, frame):
+        hit.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield hit
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _raise_if(interrupted: list, stats: dict) -> None:
+    """An interrupted solve is no result: raise, whatever IPOPT returned."""
+    if interrupted or "KeyboardInterrupt" in str(stats.get("return_status", "")):
+        raise KeyboardInterrupt("the IPOPT solve was interrupted")
 
 
 def _converged(stats: dict) -> bool:
