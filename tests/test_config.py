@@ -59,10 +59,11 @@ def test_wrong_type_is_named():
 
 
 @pytest.mark.parametrize("sections, where, allowed", [
-    ({"structure": {"lumped": {"mass_kg": -0.013}}}, "structure.lumped.mass_kg", "greater than 0"),
+    ({"structure": {"lumped": {"mass_kg": -0.013}}}, "structure.lumped.mass_kg",
+     "greater than or equal to 1e-09"),
     ({"material": {"grid": {"n_coercive": 0}}}, "material.grid.n_coercive", "greater than or equal to 1"),
     ({"rig": {"adc": {"bits": 0}}}, "rig.adc.bits", "greater than or equal to 1"),
-    ({"material": {"tau_s": 0.0}}, "material.tau_s", "greater than 0"),
+    ({"material": {"tau_s": 0.0}}, "material.tau_s", "greater than or equal to 1e-15"),
     ({"material": {"interaction": {"type": "normal", "std_A_per_m": -1.0}}},
      "material.interaction.std_A_per_m", "greater than 0"),
     ({"ocp": {"ipopt": {"mu_strategy": "probing"}}}, "ocp.ipopt.mu_strategy",
@@ -174,10 +175,16 @@ def test_extends_an_empty_file_is_reported(tmp_path):
     ({"smoothing_width_A_per_m": 1e300}, "out of floating-point range"),
 ])
 def test_kernel_parameters_out_of_floating_point_range_name_the_keys(material, fragment):
-    """Values each within their bounds whose kernel divides by zero or overflows."""
+    """Values whose kernel divides by zero or overflows: beyond the schema's physical
+    ranges, but a Python caller can build such a config (model_copy does not validate),
+    and the kernel's own check still names the keys."""
     from hysteresis_ocp.plant import Actuator
+    key = next(iter(material))
+    assert f"material.{key}: Input should be" in bad(material=material)     # as a file
+    base = variant()
+    unchecked = base.model_copy(update={"material": base.material.model_copy(update=material)})
     with pytest.raises(ConfigError) as e:
-        Actuator(variant(material=material))
+        Actuator(unchecked)
     msg = str(e.value)
     assert msg.startswith("material.chi_m, gamma_m_s2_per_kg, tau_s") and fragment in msg
 
@@ -186,4 +193,4 @@ def test_densities_beyond_the_field_window_are_refused():
     from hysteresis_ocp.plant import Actuator
     with pytest.raises(ConfigError, match=r"^material\.grid\.field_window_A_per_m \[5000, 75000\]: "
                        "no kernel of the grid switches in it"):
-        Actuator(variant(material={"coercive": {"median_A_per_m": 1e300}}))
+        Actuator(variant(material={"coercive": {"median_A_per_m": 5e6}}))

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import re
+import reprlib
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -17,8 +18,40 @@ class ConfigError(ValueError):
     file, the key path and what is allowed."""
 
 
+# Bounds on what a config or experiment file may be: the packaged ones are under 5 KiB,
+# at most 6 levels deep and under 300 values. Beyond these a file is not a config but a
+# mistake or an attack (/dev/zero, a "billion laughs" alias bomb, 5000 nested brackets),
+# refused before it costs memory, a RecursionError or minutes of validation.
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 32
+MAX_VALUES = 100_000
+# the most of a file's content an error message quotes (a key, a value)
+SNIPPET_CHARS = 40
+
+
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads 1e-4 and 190e3 as floats (PyYAML's YAML 1.1 would not)."""
+    """SafeLoader that reads 1e-4 and 190e3 as floats (PyYAML's YAML 1.1 would not),
+    refuses nesting deeper than MAX_DEPTH while composing (PyYAML's composer recurses per
+    level) and documents of more than MAX_VALUES values once aliases are expanded (a
+    value that contains itself too)."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        if self._depth >= MAX_DEPTH:
+            raise yaml.composer.ComposerError(
+                None, None, f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_node(self):
+        node = super().get_single_node()
+        if node is not None:
+            _check_expanded_size(node)
+        return node
 
 
 # at least one digit, optional fraction and exponent: 1e-4, 190e3, 2.5E+3, .5, 5.
@@ -26,6 +59,60 @@ _FLOAT = re.compile(r"^[-+]?(?=\.?\d)\d*(?:\.\d*)?(?:[eE][-+]?\d+)?$")
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 _INT = re.compile(r"^[-+]?\d+$")
+
+
+def _check_expanded_size(root) -> None:
+    """Refuse a node graph whose tree, with every alias expanded, has more than
+    MAX_VALUES nodes, or which contains itself. Counted on the graph (each node once,
+    memoized), so a bomb is refused in time linear in the file, never expanded."""
+    size: dict[int, int] = {}
+    open_: set[int] = set()
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        kids = _children(node)
+        if done:
+            open_.discard(key)
+            size[key] = min(1 + sum(size[id(k)] for k in kids), MAX_VALUES + 1)
+            continue
+        if key in size:
+            continue
+        if key in open_:
+            raise yaml.composer.ComposerError(None, None, "a value that contains itself "
+                                              "(an alias inside its own anchor)", node.start_mark)
+        open_.add(key)
+        stack.append((node, True))
+        for k in kids:
+            if id(k) in open_:
+                raise yaml.composer.ComposerError(None, None, "a value that contains itself "
+                                                  "(an alias inside its own anchor)", k.start_mark)
+            if id(k) not in size:
+                stack.append((k, False))
+    if size[id(root)] > MAX_VALUES:
+        raise yaml.composer.ComposerError(None, None, f"more than {MAX_VALUES} values once its "
+                                          "aliases are expanded", root.start_mark)
+
+
+def _children(node) -> list:
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def snippet(value: Any, limit: int = SNIPPET_CHARS) -> str:
+    """repr(value) cut to ``limit`` characters, built without expanding all of a large or
+    deeply shared structure (reprlib stops at a few items per level)."""
+    r = reprlib.Repr()
+    r.maxlevel, r.maxdict, r.maxlist, r.maxtuple, r.maxset = 3, 4, 4, 4, 4
+    r.maxstring = r.maxother = r.maxlong = limit
+    try:
+        text = r.repr(value)
+    except ValueError:                  # an int of more than 4300 digits has no repr
+        text = f"<{type(value).__name__} too long to show>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _construct_number(loader, node):
@@ -38,6 +125,10 @@ def _construct_number(loader, node):
 _Loader.add_constructor("tag:yaml.org,2002:float", _construct_number)
 
 
+class _DuplicateKey(yaml.constructor.ConstructorError):
+    """hocp's own problem text, which quotes the key with a bound (``snippet``)."""
+
+
 def _construct_mapping(loader, node):
     """A mapping whose keys are each given once: YAML would keep the last of two, and a
     key written twice is a slip whose first value would be silently lost."""
@@ -45,8 +136,8 @@ def _construct_mapping(loader, node):
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=True)
         if key in seen:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"key {key!r} given twice in one mapping", key_node.start_mark)
+            raise _DuplicateKey(None, None, f"key {snippet(key, 24)} given twice in one mapping",
+                                key_node.start_mark)
         seen.add(key)
     return loader.construct_mapping(node, deep=True)
 
@@ -55,11 +146,19 @@ _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _constru
 
 
 def read_yaml(path: str | Path) -> Any:
+    """A YAML file read as ``parse_yaml`` reads text, at most MAX_FILE_BYTES of it (read
+    with that bound: a device or pipe is never read whole)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_FILE_BYTES >> 10} KiB, the most a config "
+                          "or experiment file may have")
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a text file (a YAML config is text)") from None
     return parse_yaml(text, str(path))
@@ -67,13 +166,37 @@ def read_yaml(path: str | Path) -> Any:
 
 def parse_yaml(text: str, source: str = "<text>") -> Any:
     """YAML text read as config files are: numbers such as 1e-4 are numbers (YAML 1.2;
-    PyYAML's 1.1 rules make them strings), a key twice in a mapping is an error."""
+    PyYAML's 1.1 rules make them strings), a key twice in a mapping is an error, and
+    the bounds MAX_FILE_BYTES, MAX_DEPTH and MAX_VALUES hold."""
+    if len(text) > MAX_FILE_BYTES:
+        raise ConfigError(f"{source}: longer than {MAX_FILE_BYTES >> 10} KiB, the most a config "
+                          "may have")
     try:
         return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark else ""
-        raise ConfigError(f"{source}:{where} not valid YAML ({getattr(exc, 'problem', exc)})") from None
+        problem = str(getattr(exc, "problem", None) or getattr(exc, "reason", None)
+                      or "syntax error")
+        if not isinstance(exc, _DuplicateKey):
+            problem = _unquoted(problem)
+        raise ConfigError(f"{source}:{where} not valid YAML ({problem})") from None
+    except (ValueError, OverflowError) as exc:     # a tagged or huge value: !!int 1e5000 digits
+        detail = _unquoted(str(exc).split(";")[0].split(":")[0])[:60]
+        raise ConfigError(f"{source}: not valid YAML (a value that cannot be read: {detail})") from None
+
+
+_QUOTED = re.compile(r"""(['"])(.*?)\1""")
+
+
+def _unquoted(problem: str) -> str:
+    """PyYAML's problem text without the file's content it quotes (an alias or tag name,
+    which in a file that is not a config may be anything): single characters and token
+    names such as '<stream end>' stay."""
+    def keep(m):
+        inner = m.group(2)
+        return m.group(0) if len(inner) <= 2 or re.fullmatch(r"<[a-z ]+>", inner) else "'...'"
+    return _QUOTED.sub(keep, problem)
 
 
 def format_validation_error(source: str, err: ValidationError) -> str:
@@ -82,14 +205,18 @@ def format_validation_error(source: str, err: ValidationError) -> str:
     is the cause."""
     errors = err.errors()
     e = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    loc = ".".join(str(p) for p in e["loc"] if not _is_union_tag(p))
+    loc = ".".join(_key_part(p) for p in e["loc"] if not _is_union_tag(p))
     kind, msg = e["type"], e["msg"]
     if kind == "extra_forbidden":
         msg = "unknown key"
     elif kind == "missing":
         msg = "missing key"
     elif "input" in e and kind not in ("model_type", "union_tag_invalid"):
-        msg = f"{msg} (got {e['input']!r})"
+        if kind in _BOUNDS:             # pydantic writes 1e-9 as 0.000000001
+            words, key = _BOUNDS[kind]
+            bound = e["ctx"][key]
+            msg = f"Input should be {words} {bound:g}" if isinstance(bound, float) else msg
+        msg = f"{msg} (got {snippet(e['input'])})"
     if e.get("ctx", {}).get("error"):
         msg = str(e["ctx"]["error"])
     n = err.error_count()
@@ -99,8 +226,23 @@ def format_validation_error(source: str, err: ValidationError) -> str:
     return f"{source}: {loc or '<top>'}: {msg}{more}"
 
 
+_BOUNDS = {"greater_than": ("greater than", "gt"),
+           "greater_than_equal": ("greater than or equal to", "ge"),
+           "less_than": ("less than", "lt"), "less_than_equal": ("less than or equal to", "le")}
+
+
 def _is_union_tag(p) -> bool:
     return p in ("lognormal", "normal", "tabulated")
+
+
+_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+
+
+def _key_part(p) -> str:
+    """A key of a key path as the message shows it: a name as written, anything else (a
+    key of any text) as a bounded quote."""
+    text = str(p)
+    return text if _NAME.match(text) else snippet(p, 24)
 
 
 def validate_config(data: Any, source: str = "<config>") -> ActuatorConfig:
@@ -122,8 +264,16 @@ def load_config(path: str | Path | None) -> ActuatorConfig:
 
 
 def read_config_data(path: Path, _seen=()) -> dict:
+    """The mapping of a config file, its ``extends:`` chain merged. A file whose top level
+    is not a mapping with at least one config section is refused without quoting it: it is
+    some other file (a password file parses as YAML too), whose content stays unsaid."""
     data = read_yaml(path)
-    if not isinstance(data, dict) or "extends" not in data:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: not a config (not a mapping of sections at its top level)")
+    if data and not set(map(str, data)) & CONFIG_KEYS:
+        raise ConfigError(f"{path}: not a config (none of its top-level keys is a config "
+                          "section such as name, material, coil)")
+    if "extends" not in data:
         return data
     base_name = data.pop("extends")
     if not isinstance(base_name, str):
@@ -143,6 +293,9 @@ def read_config_data(path: Path, _seen=()) -> dict:
     if not isinstance(base_data, dict):
         raise ConfigError(f"{path}: extends: {base_name} is not a mapping of sections")
     return deep_merge(base_data, data)
+
+
+CONFIG_KEYS = frozenset(ActuatorConfig.model_fields) | {"extends"}
 
 
 def override_config(cfg: ActuatorConfig, items: list[str], option: str = "--set") -> ActuatorConfig:

@@ -10,10 +10,30 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .ipopt_options import refused_ipopt_option
+
 Pos = Annotated[float, Field(gt=0)]
 # the protocol is simulated before every run (the paper's half cycle: 5000 samples)
 MAX_PROTOCOL_SAMPLES = 1_000_000
-NonNeg = Annotated[float, Field(ge=0)]
+
+# Physical ranges. Each bound lies beyond what any material, actuator or rig has, so a
+# value outside is a slip (a wrong unit, a lost exponent) and not a design: refused
+# before the model's quantities overflow into nonsense. The reason is in each Field.
+# Fields, A/m: 1e7 A/m (mu0 H = 12.6 T) is beyond permanent magnets' fields and the
+# largest coercive fields known (rare-earth magnets, about 3e6 A/m).
+MAX_FIELD = 1e7
+# Magnetizations, A/m: above FeCo's 1.95e6 A/m, the largest saturation of any bulk material.
+MAX_MAGNETIZATION = 3e6
+# each quadrature point is a moment fraction integrated every plant step; 1e4 is four
+# times the rig's 24 x 96 grid and the quadrature has converged far below it
+# (experiments/quadrature_convergence.py)
+MAX_KERNELS = 10_000
+
+
+def bounded(low: float, high: float, why: str, *, low_open: bool = False, **kw):
+    """A Field from ``low`` (excluded if ``low_open``) to ``high``, ``why`` in its description."""
+    lo = {"gt": low} if low_open else {"ge": low}
+    return Field(**lo, le=high, description=why, **kw)
 
 
 class Section(BaseModel):
@@ -23,22 +43,37 @@ class Section(BaseModel):
 # --- constitutive law ------------------------------------------------------------------
 class LogNormalDensity(Section):
     type: Literal["lognormal"]
-    median_A_per_m: Pos = Field(description="median coercive field, A/m")
-    sigma: Pos = Field(description="shape (standard deviation of log Hc), dimensionless")
-    span_std: Pos = Field(4.0, description="grid half-width in standard deviations")
+    median_A_per_m: float = bounded(0, MAX_FIELD, "median coercive field, A/m; at most "
+                                    "1e7 A/m, beyond the coercive field of any magnet",
+                                    low_open=True)
+    sigma: float = bounded(0, 5, "shape (standard deviation of log Hc), dimensionless; 4 "
+                           "std of 5 span Hc over e^+-20, wider than any measured "
+                           "distribution", low_open=True)
+    span_std: float = bounded(1, 10, "grid half-width in standard deviations; within 1 std "
+                              "a third of the density is lost, beyond 10 the tails hold "
+                              "under 1e-23 of it", default=4.0)
 
 
 class NormalDensity(Section):
     type: Literal["normal"]
-    mean_A_per_m: float = Field(0.0, description="mean interaction field, A/m")
-    std_A_per_m: Pos = Field(description="standard deviation of interaction field, A/m")
-    span_std: Pos = Field(4.0, description="grid half-width in standard deviations")
+    mean_A_per_m: float = bounded(-MAX_FIELD, MAX_FIELD, "mean interaction field, A/m; "
+                                  "within +-1e7 A/m, beyond any magnet's field", default=0.0)
+    std_A_per_m: float = bounded(0, MAX_FIELD, "standard deviation of interaction field, "
+                                 "A/m; at most 1e7 A/m, beyond any magnet's field",
+                                 low_open=True)
+    span_std: float = bounded(1, 10, "grid half-width in standard deviations; within 1 std "
+                              "a third of the density is lost, beyond 10 the tails hold "
+                              "under 1e-23 of it", default=4.0)
 
 
 class TabulatedDensity(Section):
     type: Literal["tabulated"]
-    points_A_per_m: list[float] = Field(min_length=2, description="increasing field points, A/m")
-    values: list[NonNeg] = Field(min_length=2, description="density at the points (any scale)")
+    points_A_per_m: list[Annotated[float, Field(ge=-MAX_FIELD, le=MAX_FIELD)]] = Field(
+        min_length=2, max_length=MAX_KERNELS, description="increasing field points, A/m, "
+        "within +-1e7 A/m (beyond any magnet's field); at most as many as the grid's kernels")
+    values: list[Annotated[float, Field(ge=0, le=1e100)]] = Field(
+        min_length=2, max_length=MAX_KERNELS, description="density at the points (any "
+        "scale: only ratios matter; at most 1e100 so that their sum stays finite)")
 
     @model_validator(mode="after")
     def _check(self):
@@ -56,34 +91,54 @@ Density = Annotated[Union[LogNormalDensity, NormalDensity, TabulatedDensity],
 
 
 class Grid(Section):
-    n_coercive: int = Field(ge=1, le=400, description="quadrature points in Hc")
+    n_coercive: int = Field(ge=1, le=400, description="quadrature points in Hc; with "
+                            "n_interaction at most 1e4 kernels (MAX_KERNELS)")
     n_interaction: int = Field(ge=1, le=400, description="quadrature points in HI")
-    field_window_A_per_m: Optional[Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
-        None, description="[low, high] applied field (bias included) the actuator stays in; "
-        "kernels that cannot switch there are frozen out of the state. A run that leaves "
-        "the window is an error. null: every kernel is a state")
-    window_margin_widths: Pos = Field(6.0, description="kernels within this many switching "
-                                      "widths of the window stay states")
+    field_window_A_per_m: Optional[Annotated[
+            list[Annotated[float, Field(ge=-MAX_FIELD, le=MAX_FIELD)]],
+            Field(min_length=2, max_length=2)]] = Field(
+        None, description="[low, high] applied field (bias included) the actuator stays in, "
+        "within +-1e7 A/m (beyond any magnet's field); kernels that cannot switch there are "
+        "frozen out of the state. A run that leaves the window is an error. null: every "
+        "kernel is a state")
+    window_margin_widths: float = bounded(0, 1000, "kernels within this many switching "
+                                          "widths of the window stay states; 1000 widths "
+                                          "keep every kernel a design kernel can reach",
+                                          low_open=True, default=6.0)
 
     @model_validator(mode="after")
     def _window(self):
         w = self.field_window_A_per_m
         if w is not None and not w[0] < w[1]:
             raise ValueError("field_window_A_per_m must be [low, high] with low < high")
+        n = self.n_coercive * self.n_interaction
+        if n > MAX_KERNELS:
+            raise ValueError(f"n_coercive x n_interaction is {n} kernels; at most {MAX_KERNELS} "
+                             "(each is a state of every plant step; the quadrature has "
+                             "converged long before)")
         return self
 
 
 class Material(Section):
     """Homogenized energy model (Table 1 and the densities)."""
 
-    chi_m: Pos = Field(description="reversible susceptibility 1/eta, dimensionless")
-    M_R_A_per_m: Pos = Field(description="local remanent magnetization, A/m")
-    gamma_m_s2_per_kg: Pos = Field(description="V/(kT) in SI units, m s^2/kg")
-    tau_s: Pos = Field(description="relaxation time, s")
-    smoothing_width_A_per_m: Optional[Pos] = Field(
-        None, description="design smoothing: kernel switching width sqrt(2 eta/gamma) in "
+    chi_m: float = bounded(1e-6, 1e6, "reversible susceptibility 1/eta, dimensionless; "
+                           "from a weak paramagnet (1e-6) to the permeability of the "
+                           "softest magnetic alloys (1e6)")
+    M_R_A_per_m: float = bounded(0, MAX_MAGNETIZATION, "local remanent magnetization, A/m; "
+                                 "at most 3e6 A/m, above the largest saturation of any bulk "
+                                 "material (FeCo, 1.95e6 A/m)", low_open=True)
+    gamma_m_s2_per_kg: float = bounded(1e-8, 1e14, "V/(kT) in SI units, m s^2/kg: a "
+                                       "switching volume V from (1 nm)^3 to (1 mm)^3 at "
+                                       "1 to 1500 K")
+    tau_s: float = bounded(1e-15, 1e3, "relaxation time, s: from below an atomic "
+                           "attempt time (about 1e-13 s) to the slowest magnetic after-effects")
+    smoothing_width_A_per_m: Optional[float] = bounded(
+        1e-6, MAX_FIELD, "design smoothing: kernel switching width sqrt(2 eta/gamma) in "
         "A/m (Table 1 gives 0.063 A/m); tau is scaled with gamma so the switching "
-        "likelihood at the coercive field keeps its Table 1 value. null: the Table 1 kernel")
+        "likelihood at the coercive field keeps its Table 1 value; from 1e-6 A/m, sharper "
+        "than any measured kernel, to 1e7 A/m, beyond any coercive field. null: the "
+        "Table 1 kernel", default=None)
     kernel: Literal["rate_dependent", "rate_independent", "reversible"] = Field(
         "rate_dependent", description="rate_independent: relays (gamma -> inf); "
         "reversible: hysteresis off, M = chi_m H + const")
@@ -95,40 +150,63 @@ class Material(Section):
 
 # --- actuator ----------------------------------------------------------------------------
 class Geometry(Section):
-    length_m: Pos = Field(description="rod length l, m")
-    area_m2: Pos = Field(description="rod cross-section A, m^2")
+    length_m: float = bounded(1e-6, 10, "rod length l, m; from a 1 um film to 10 m, "
+                              "longer than any actuator rod")
+    area_m2: float = bounded(1e-12, 1, "rod cross-section A, m^2; from a 1 um square to "
+                             "1 m^2, more than any actuator's")
 
 
 class Coil(Section):
-    turns_per_m: Pos = Field(description="N/l: field per coil current, (A/m)/A")
-    resistance_ohm: Pos = Field(description="series resistance of coil and leads, ohm")
-    bias_field_A_per_m: float = Field(description="permanent-magnet bias field, A/m")
-    current_rating_A_rms: Pos = Field(description="coil rating, A rms")
+    turns_per_m: float = bounded(1, 1e7, "N/l: field per coil current, (A/m)/A; 1e7 "
+                                 "turns per metre would need a 0.1 um wire")
+    resistance_ohm: float = bounded(1e-6, 1e6, "series resistance of coil and leads, ohm; "
+                                    "from the micro-ohms of thick copper leads to a megohm, "
+                                    "which no drive coil has")
+    bias_field_A_per_m: float = bounded(-MAX_FIELD, MAX_FIELD, "permanent-magnet bias "
+                                        "field, A/m; within +-1e7 A/m, beyond any magnet's")
+    current_rating_A_rms: float = bounded(0, 1e4, "coil rating, A rms; at most 10 kA, "
+                                          "beyond any actuator coil", low_open=True)
 
 
 class Force(Section):
-    a1_N_per_A_m: float = Field(description="piezomagnetic coefficient a1, N/(A m)")
-    a2_N_m2_per_A2: float = Field(0.0, description="magnetostrictive coefficient a2, N m^2/A^2")
-    M_ref_A_per_m: float = Field(description="reference (bias) magnetization M^r in (11), A/m")
+    a1_N_per_A_m: float = bounded(-1e4, 1e4, "piezomagnetic coefficient a1, N/(A m); a1 M "
+                                  "is the magnetoelastic stress: 1e4 times the largest "
+                                  "magnetization (3e6 A/m) is 30 GPa, a strain of 1 in "
+                                  "Terfenol-D, whose blocked stress is about 50 MPa")
+    a2_N_m2_per_A2: float = bounded(-1e-2, 1e-2, "magnetostrictive coefficient a2, "
+                                    "N m^2/A^2; 1e-2 times the square of the largest "
+                                    "magnetization (3e6 A/m) is a stress of 90 GPa, beyond "
+                                    "any material's", default=0.0)
+    M_ref_A_per_m: float = bounded(-MAX_MAGNETIZATION, MAX_MAGNETIZATION, "reference (bias) "
+                                   "magnetization M^r in (11), A/m; within +-3e6 A/m, the "
+                                   "largest saturation of any material")
 
 
 class Lumped(Section):
     """Lumped structure (14)-(16): the rod and its load as one mass-spring-damper."""
 
-    stiffness_N_per_m: Pos = Field(description="k in (14), rod and load in series, N/m")
-    mass_kg: Pos = Field(description="m in (14), the moving mass, kg")
-    damping_N_s_per_m: NonNeg = Field(description="c in (14), N s/m")
+    stiffness_N_per_m: float = bounded(1e-3, 1e12, "k in (14), rod and load in series, "
+                                       "N/m; up to 1e12 N/m, a 1 m^2 steel block 0.2 m long")
+    mass_kg: float = bounded(1e-9, 1e4, "m in (14), the moving mass, kg; from 1 ug to 10 t")
+    damping_N_s_per_m: float = bounded(0, 1e9, "c in (14), N s/m; 1e9 N s/m damps the "
+                                       "stiffest allowed structure critically below 100 Hz "
+                                       "even at the smallest mass")
 
 
 class Rod(Section):
     """Distributed rod (10)-(13), linear finite elements, fixed at x = 0, load at x = l."""
 
-    youngs_modulus_Pa: Pos = Field(description="E of the rod at its bias and preload, Pa")
-    density_kg_per_m3: Pos = Field(description="rho of the rod, kg/m^3")
-    damping_Pa_s: NonNeg = Field(description="Kelvin-Voigt coefficient c_D in (11), Pa s")
-    tip_stiffness_N_per_m: NonNeg = Field(description="k_L in (13)")
-    tip_damping_N_s_per_m: NonNeg = Field(description="c_L in (13)")
-    tip_mass_kg: NonNeg = Field(description="m_L in (13)")
+    youngs_modulus_Pa: float = bounded(1e6, 1.2e12, "E of the rod at its bias and preload, "
+                                       "Pa; from rubber (1e6 Pa) to diamond (1.2e12 Pa)")
+    density_kg_per_m3: float = bounded(10, 3e4, "rho of the rod, kg/m^3; from aerogels to "
+                                       "above osmium (22.6e3 kg/m^3)")
+    damping_Pa_s: float = bounded(0, 1e9, "Kelvin-Voigt coefficient c_D in (11), Pa s; c_D/E "
+                                  "is a relaxation time, and 1e9 Pa s on the stiffest rod is "
+                                  "1 ms, an overdamped rod above 1 kHz")
+    tip_stiffness_N_per_m: float = bounded(0, 1e12, "k_L in (13), N/m; up to 1e12 N/m, a 1 "
+                                           "m^2 steel block 0.2 m long")
+    tip_damping_N_s_per_m: float = bounded(0, 1e9, "c_L in (13), N s/m; as the lumped damping")
+    tip_mass_kg: float = bounded(0, 1e4, "m_L in (13), kg; up to 10 t")
     n_elements: int = Field(ge=1, le=200, description="linear finite elements along the rod")
     modes: Optional[int] = Field(
         None, ge=1, description="keep the rod's lowest `modes` vibration modes and its static "
@@ -157,32 +235,42 @@ class Structure(Section):
 
 # --- rig -------------------------------------------------------------------------------
 class Converter(Section):
-    bits: int = Field(ge=1, le=32)
-    range_V: Pos = Field(description="full scale is -range_V .. +range_V")
+    bits: int = Field(ge=1, le=32, description="resolution; 32 bits, beyond any converter")
+    range_V: float = bounded(0, 1e3, "full scale is -range_V .. +range_V; converters span "
+                             "volts to tens of volts, 1 kV none", low_open=True)
 
 
 class Filter(Section):
-    gain_V_per_V: Pos
-    bandwidth_Hz: Pos = Field(description="first-order low-pass corner, Hz")
+    gain_V_per_V: float = bounded(1e-6, 1e6, "gain, V/V; within +-120 dB, the range of "
+                                  "instrument and power amplifiers")
+    bandwidth_Hz: float = bounded(1e-3, 1e9, "first-order low-pass corner, Hz; from 1 mHz "
+                                  "to 1 GHz, the range of analog electronics")
 
 
 class CurrentMonitor(Section):
-    A_per_V: Pos = Field(description="amperes per monitor volt")
+    A_per_V: float = bounded(1e-6, 1e6, "amperes per monitor volt; from a uA/V shunt "
+                             "amplifier to a MA/V (kA at mV) current transformer")
 
 
 class Probe(Section):
-    m_per_V: Pos = Field(description="displacement per probe volt, m/V")
-    bandwidth_Hz: Pos
+    m_per_V: float = bounded(1e-12, 1, "displacement per probe volt, m/V; from a pm/V "
+                             "capacitive probe to 1 m/V, coarser than any")
+    bandwidth_Hz: float = bounded(1e-3, 1e9, "probe bandwidth, Hz; from 1 mHz to 1 GHz, the "
+                                  "range of analog electronics")
 
 
 class Noise(Section):
-    displacement_V_rms: NonNeg = Field(0.0, description="at the ADC input, V rms")
-    current_V_rms: NonNeg = Field(0.0, description="at the ADC input, V rms")
-    seed: int = Field(0, ge=0, description="seed of the noise generator")
+    displacement_V_rms: float = bounded(0, 1e3, "at the ADC input, V rms; at most 1 kV, "
+                                        "beyond any converter's full scale", default=0.0)
+    current_V_rms: float = bounded(0, 1e3, "at the ADC input, V rms; at most 1 kV, beyond "
+                                   "any converter's full scale", default=0.0)
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of the noise generator "
+                      "(a 63-bit integer)")
 
 
 class Rig(Section):
-    sample_rate_Hz: Pos
+    sample_rate_Hz: float = bounded(1, 1e7, "controller rate, Hz; from 1 Hz to 10 MHz, the "
+                                    "range of real-time control boards (the DS1104: 10 kHz)")
     dac: Converter
     amplifier: Filter
     current_monitor: CurrentMonitor
@@ -193,8 +281,9 @@ class Rig(Section):
 
 
 class Magnetization(Section):
-    frequency_Hz: Pos
-    amplitude_V: float = Field(description="DAC volts")
+    frequency_Hz: Pos = Field(description="sine frequency, Hz; below the rig's Nyquist "
+                              "frequency, and long enough at most 1e6 samples")
+    amplitude_V: float = Field(description="DAC volts, within the DAC range")
     cycles: Pos = Field(description="number of sine cycles (0.5: a half cycle)")
 
 
@@ -217,30 +306,39 @@ class Numerics(Section):
 class Weights(Section):
     """Cost (27)-(28), discretized: J = 1/2 sum_k dt (Q e_k^2 + R u_k^2) + 1/2 P e_N^2."""
 
-    Q_per_m2_s: Pos = Field(1e12, description="tracking weight, 1/(m^2 s); > 0: with none, nothing is tracked")
-    R_per_V2_s: NonNeg = Field(1e-6, description="input weight, 1/(V^2 s) (DAC volts)")
-    P_per_m2: NonNeg = Field(0.0, description="terminal weight, 1/m^2")
-    Rd_per_V2_s: NonNeg = Field(0.0, description="weight on the DAC input's change "
-                                "between samples, 1/(V^2 s): sum_k dt Rd (u_k - u_k-1)^2")
+    # weights are choices, not physics: bounded where the cost's terms stay in floating-
+    # point range (the errors are at most the 10 m rod length, the inputs 1 kV)
+    Q_per_m2_s: float = bounded(0, 1e30, "tracking weight, 1/(m^2 s); > 0: with none, "
+                                "nothing is tracked; at most 1e30", low_open=True, default=1e12)
+    R_per_V2_s: float = bounded(0, 1e30, "input weight, 1/(V^2 s) (DAC volts); at most 1e30",
+                                default=1e-6)
+    P_per_m2: float = bounded(0, 1e30, "terminal weight, 1/m^2; at most 1e30", default=0.0)
+    Rd_per_V2_s: float = bounded(0, 1e30, "weight on the DAC input's change between "
+                                 "samples, 1/(V^2 s): sum_k dt Rd (u_k - u_k-1)^2; at most 1e30",
+                                 default=0.0)
 
 
 class Reference(Section):
-    amplitude_m: Pos = Field(30e-6, description="sine amplitude of the reference, m")
+    amplitude_m: Pos = Field(30e-6, description="sine amplitude of the reference, m; at "
+                             "most geometry.length_m (a strain of 1, which no solid takes)")
     periods: Pos = Field(4.25, description="horizon in reference periods")
-    lead_in_s: NonNeg = Field(5e-4, description="the drive starts this long before the "
-                              "reference, untracked, s (rounded to samples); a sine "
-                              "starts at full slope, which no bounded input follows from rest")
+    lead_in_s: float = bounded(0, 1, "the drive starts this long before the reference, "
+                               "untracked, s (rounded to samples); a sine starts at full "
+                               "slope, which no bounded input follows from rest; the drive "
+                               "needs milliseconds, 1 s is 10^4 rig samples", default=5e-4)
 
 
 class Ipopt(Section):
-    max_iter: int = Field(200, ge=1)
-    tol: Pos = 1e-8
+    max_iter: int = Field(200, ge=1, le=100_000)
+    tol: float = bounded(0, 1, "IPOPT's convergence tolerance (scaled)", low_open=True,
+                         default=1e-8)
     print_level: int = Field(0, ge=0, le=12)
     mu_strategy: Literal["monotone", "adaptive"] = Field(
         "adaptive", description="barrier parameter update: adaptive (default; up to 2.4x "
         "fewer iterations on the paper's cases, docs/ocp.md) or IPOPT's monotone")
-    options: dict[str, Union[int, float, str]] = Field(
-        default_factory=dict, description="further IPOPT options, passed as they are")
+    options: dict[str, Union[int, float, Annotated[str, Field(max_length=64)]]] = Field(
+        default_factory=dict, description="further IPOPT options, passed as they are; only "
+        "those that cannot touch the file system (IPOPT_OPTIONS)")
 
     @model_validator(mode="after")
     def _no_shadowed_options(self):
@@ -249,6 +347,10 @@ class Ipopt(Section):
         if own:
             raise ValueError(f"options.{own[0]}: set ocp.ipopt.{own[0]} instead (it has its "
                              "own key)")
+        for key, value in self.options.items():
+            refusal = refused_ipopt_option(key, value)
+            if refusal:
+                raise ValueError(f"options.{refusal}")
         return self
 
 
@@ -263,34 +365,36 @@ class OCP(Section):
         "displacement the sensor chain reports (probe and signal amplifier lag it)")
     reference: Reference = Reference()
     weights: Weights = Weights()
-    current_peak_A: Optional[Pos] = Field(None, description="bound on |i|; default "
-                                          "sqrt(2) times the coil rating")
+    current_peak_A: Optional[float] = bounded(0, 1e4, "bound on |i|, A; default sqrt(2) "
+                                              "times the coil rating; at most 10 kA, beyond "
+                                              "any actuator coil", low_open=True, default=None)
     rms_current_bound: bool = Field(True, description="keep the current's rms over the "
                                     "horizon within the coil rating")
-    continuation_widths_A_per_m: list[Pos] = Field(
-        [], description="wider design-kernel switching widths solved first, each "
+    continuation_widths_A_per_m: list[Annotated[float, Field(gt=0, le=MAX_FIELD)]] = Field(
+        [], max_length=50, description="wider design-kernel switching widths solved first, each "
         "warm-starting the next, before the config's own width (for kernels sharper than "
-        "a cold start can take; the 1 kA/m default needs none)")
-    acceptable_error_percent: Pos = Field(
-        1.0, description="a converged solve whose predicted percent RMS error (35) is above "
-        "this did not achieve the reference (beyond the actuator's stroke or bandwidth "
-        "within the bounds): reported as failed")
+        "a cold start can take; the 1 kA/m default needs none); each at most 1e7 A/m, "
+        "beyond any coercive field")
+    acceptable_error_percent: float = bounded(
+        0, 1000, "a converged solve whose predicted percent RMS error (35) is above this "
+        "did not achieve the reference (beyond the actuator's stroke or bandwidth within the "
+        "bounds): reported as failed; at most 1000", low_open=True, default=1.0)
     hessian: Literal["gauss-newton", "exact"] = Field(
         "gauss-newton", description="Hessian of the Lagrangian given to IPOPT: the cost's "
         "and the rms bound's only (Gauss-Newton, default: positive semidefinite, 1.4-4x fewer "
         "iterations on the paper's cases, docs/ocp.md), or with the dynamics' curvature")
     gauss_newton_max_iter: int = Field(
-        20, ge=1, description="a Gauss-Newton solve not converged after this many "
+        20, ge=1, le=100_000, description="a Gauss-Newton solve not converged after this many "
         "iterations goes on from there with the exact Hessian (up to ocp.ipopt.max_iter "
         "more): Gauss-Newton crawls when the residual is large, as for a reference beyond "
         "the actuator's reach")
     window_samples: Optional[int] = Field(
-        None, ge=10, description="solve a horizon longer than window_samples + "
+        None, ge=10, le=100_000, description="solve a horizon longer than window_samples + "
         "window_overlap_samples in overlapping windows that keep this many samples each "
         "(time linear in the horizon, close to but not the full-horizon optimum; "
         "docs/ocp.md, 'Long horizons'; e.g. 100); voltage input without continuation only, "
         "the others solve one NLP; null (default): one NLP over the whole horizon")
-    window_overlap_samples: int = Field(50, ge=0, description="samples each window "
+    window_overlap_samples: int = Field(50, ge=0, le=100_000, description="samples each window "
                                         "optimizes beyond the ones it keeps (50 = 5 ms: "
                                         "cost within 0.6 % of the full solve at 1 kHz, "
                                         "docs/ocp.md)")
@@ -301,8 +405,11 @@ class PI(Section):
     """PI law (26), D(s) = K_P + K_I / s, on the measured displacement in ppm of the rod
     length (1 ppm of the 0.1 m rod = 0.1 um). Defaults: the paper's gains (Section 4.1)."""
 
-    K_P_V_per_ppm: Pos = Field(2e-2, description="proportional gain, DAC volts per ppm")
-    integral_time_s: Pos = Field(30.0, description="K_P / K_I, s (the paper's 30 s)")
+    K_P_V_per_ppm: float = bounded(0, 1e3, "proportional gain, DAC volts per ppm; 1e3 V/ppm "
+                                   "saturates any DAC at 0.01 ppm of error", low_open=True,
+                                   default=2e-2)
+    integral_time_s: float = bounded(0, 1e6, "K_P / K_I, s (the paper's 30 s); at most 1e6 s, "
+                                     "longer than any run", low_open=True, default=30.0)
 
 
 class Control(Section):
@@ -314,8 +421,8 @@ class Control(Section):
 class ActuatorConfig(Section):
     """A complete actuator and test rig: the design model or the plant."""
 
-    name: str
-    description: str = ""
+    name: str = Field(max_length=200)
+    description: str = Field("", max_length=10_000)
     material: Material
     geometry: Geometry
     coil: Coil
@@ -343,4 +450,16 @@ class ActuatorConfig(Section):
         if not n <= MAX_PROTOCOL_SAMPLES:
             raise ValueError(f"protocol.magnetization: cycles / frequency_Hz is {n:.3g} samples "
                              f"at rig.sample_rate_Hz; at most {MAX_PROTOCOL_SAMPLES}")
+        nyquist = self.rig.sample_rate_Hz / 2
+        if not m.frequency_Hz < nyquist:
+            raise ValueError(f"protocol.magnetization.frequency_Hz: {m.frequency_Hz:g} Hz is not "
+                             f"below the Nyquist frequency {nyquist:g} Hz of rig.sample_rate_Hz")
+        return self
+
+    @model_validator(mode="after")
+    def _reference_within_the_rod(self):
+        a, length = self.ocp.reference.amplitude_m, self.geometry.length_m
+        if a > length:
+            raise ValueError(f"ocp.reference.amplitude_m: {a:g} m is beyond the rod's length "
+                             f"{length:g} m (geometry.length_m): a strain above 1")
         return self
