@@ -16,6 +16,9 @@ USER_ERRORS = (ConfigError, InputError, ModelRangeError, CoilSolveError)
 # no signal of more samples is built (1000 s at 10 kHz, 80 MB a column): a larger count is
 # a mistyped number, refused before anything is allocated
 MAX_HORIZON_SAMPLES = 10_000_000
+# a drive simulated sample by sample (hocp simulate, hocp track): 100 s at 10 kHz, minutes
+# of simulation and a CSV of as many rows
+MAX_DRIVE_SAMPLES = 1_000_000
 
 
 def check_frequency(freq: float, sample_rate: float, option: str = "--freq") -> None:
@@ -38,3 +41,12 @@ def sample_count(periods: float, freq: float, dt: float, option: str = "--period
         raise InputError(f"{option} {periods:g}: {count} samples of {dt:g} s at {freq:g} Hz; "
                          f"at most {limit} ({limit * dt:g} s)")
     return int(round(n))
+
+
+def check_amplitude(value: float, scale: float, length_m: float, option: str, unit: str) -> None:
+    """A reference amplitude ``value * scale`` m above 0 and at most the rod's length
+    (a larger one would be a strain above 1, which no solid takes), checked before any
+    quantity derived from it can overflow."""
+    if not 0 < value * scale <= length_m:
+        raise InputError(f"{option} {value:g}: must be > 0 and at most the rod's length, "
+                         f"{length_m / scale:g} {unit} (geometry.length_m)")

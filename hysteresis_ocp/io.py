@@ -3,14 +3,17 @@ that other tools read; input CSVs. Used by the identification, the experiments a
 from __future__ import annotations
 
 import csv
+from collections import Counter
 import json
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .config.loader import snippet
 from .errors import InputError
 
 
@@ -125,54 +128,115 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
             w.writerow(f"{v:.10g}" for v in row)
 
 
-def read_csv_rows(path: str | Path) -> list[list[str]]:
-    """The non-empty rows of a CSV file; an unreadable or non-text file is an InputError
-    naming it."""
+# A data file is read with bounds, never whole and unchecked: a device (/dev/zero), a
+# line without end or a file of millions of rows is refused at the bound, named.
+MAX_DATA_BYTES = 256 << 20          # a 1e6-sample simulate.csv is about 150 MB
+MAX_LINE_CHARS = 1 << 16
+# hocp's own files: the longest horizon any command builds (errors.MAX_HORIZON_SAMPLES)
+MAX_TABLE_ROWS = 10_000_001
+
+
+def read_csv_rows(path: str | Path, max_rows: int = MAX_TABLE_ROWS,
+                  why: str = "") -> list[list[str]]:
+    """The non-empty rows of a CSV file, the header and at most ``max_rows`` more (beyond
+    it an InputError saying ``why``, read no further); an unreadable or non-text file, a
+    line longer than MAX_LINE_CHARS or more than MAX_DATA_BYTES is an InputError naming it."""
     path = Path(path)
+    rows = []
     try:
         # utf-8-sig: spreadsheet programs' "CSV UTF-8" starts with a byte-order mark,
         # which would otherwise stick to the first column's name
         with open(path, newline="", encoding="utf-8-sig") as fh:
-            return [r for r in csv.reader(fh) if r]
+            for r in csv.reader(_bounded_lines(fh, path)):
+                if r:
+                    rows.append(r)
+                    if len(rows) > max_rows + 1:
+                        raise InputError(f"{path}: more than {max_rows} rows below the header; "
+                                         f"at most {max_rows}{' (' + why + ')' if why else ''}")
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
     except (UnicodeDecodeError, csv.Error):
         raise InputError(f"{path}: not a CSV text file") from None
+    return rows
+
+
+def _bounded_lines(fh, path):
+    """The lines of ``fh``, each read with a bound, refused past MAX_LINE_CHARS or a total
+    of MAX_DATA_BYTES (characters, which are at least as many bytes)."""
+    total = 0
+    while line := fh.readline(MAX_LINE_CHARS + 1):
+        if len(line) > MAX_LINE_CHARS:
+            raise InputError(f"{path}: a line longer than {MAX_LINE_CHARS} characters; not a "
+                             "CSV of samples")
+        total += len(line)
+        if total > MAX_DATA_BYTES:
+            raise InputError(f"{path}: larger than {MAX_DATA_BYTES >> 20} MiB, the most a data "
+                             "file may have")
+        yield line
 
 
 def csv_header(rows: list[list[str]], path: str | Path) -> list[str]:
     """The column names of a CSV's first row, each once (a column named twice would
     leave which one is meant to chance)."""
     header = [h.strip() for h in rows[0]]
-    twice = sorted({h for h in header if header.count(h) > 1})
+    twice = sorted(h for h, n in Counter(header).items() if n > 1)
     if twice:
-        raise InputError(f"{path}: column {', '.join(repr(h) for h in twice)} appears twice "
+        named = all(_COLUMN.match(h) for h in twice)
+        shown = ", ".join(f"'{h}'" for h in twice[:3]) if named else "a name"
+        raise InputError(f"{path}: column {shown} appears twice "
                          "in the header")
     return header
 
 
+def parse_number(text: str) -> float:
+    """A CSV cell as a number, strictly: decimal digits with an optional sign, point and
+    exponent, or nan / inf; an empty cell is NaN. Python's float() would also take "1_0"
+    (as 10) and non-ASCII digits, which no data file means: a ValueError."""
+    t = text.strip()
+    if not t:
+        return np.nan
+    if not t.isascii() or "_" in t:
+        raise ValueError(text)
+    return float(t)
+
+
 def numeric_rows(rows: list[list[str]], header: list[str], path: str | Path) -> np.ndarray:
     """The rows below the header as an array (an empty cell or "nan" is NaN); a short or
-    long row, or a cell that is not a number, is an InputError naming the file, its line
-    and the column."""
+    long row, or a cell that is not a number (``parse_number``), is an InputError naming
+    the file, its line and the column."""
+    data = np.empty((len(rows) - 1, len(header)))
     for line, r in enumerate(rows[1:], start=2):
         if len(r) != len(header):
             raise InputError(f"{path}: row {line} has {len(r)} values; the header has "
-                             f"{len(header)} ({', '.join(header)})")
-        for name, v in zip(header, r):
+                             f"{len(header)} ({describe_columns(header)})")
+        for j, (name, v) in enumerate(zip(header, r)):
             try:
-                float(v) if v.strip() else None
+                data[line - 2, j] = parse_number(v)
             except ValueError:
-                raise InputError(f"{path}: row {line}, column '{name}': {v.strip()[:20]!r} "
-                                 "is not a number") from None
-    return np.array([[float(v) if v.strip() else np.nan for v in r] for r in rows[1:]],
-                    float).reshape(-1, len(header))
+                column = f"'{name}'" if _COLUMN.match(name) else f"{j + 1}"
+                raise InputError(f"{path}: row {line}, column {column}: "
+                                 f"{snippet(v.strip(), 20)} is not a number") from None
+    return data
 
 
-def read_table(path: str | Path) -> dict[str, np.ndarray]:
+_COLUMN = re.compile(r"^[A-Za-z_][A-Za-z0-9_.()/ -]{0,39}$")
+
+
+def describe_columns(header: list[str]) -> str:
+    """A header for a message: its names (at most 12) if they are column names; else
+    nothing of the row, which in a file that is not a CSV of samples may be anything."""
+    if not all(_COLUMN.match(h) for h in header):
+        return "a first row that is not a header of column names"
+    more = f" and {len(header) - 12} more" if len(header) > 12 else ""
+    return ", ".join(header[:12]) + more
+
+
+def read_table(path: str | Path, max_rows: int = MAX_TABLE_ROWS,
+               why: str = "") -> dict[str, np.ndarray]:
     """A CSV of numbers under a header row (NaN or an empty cell allowed), as named
-    columns; a malformed one is an InputError naming the file, row and column."""
-    rows = read_csv_rows(path)
+    columns; a malformed one, or one of more than ``max_rows`` rows (``why``), is an
+    InputError naming the file, row and column."""
+    rows = read_csv_rows(path, max_rows, why)
     if not rows:
         raise InputError(f"{path}: empty file")
     header = csv_header(rows, path)
@@ -219,13 +283,16 @@ def _jsonable(o):
 
 
 def read_signal_csv(path: str | Path, column: str, dt: float, min_samples: int = 2,
-                    with_table: bool = False):
+                    with_table: bool = False, max_samples: int = MAX_TABLE_ROWS - 1,
+                    why: str = ""):
     """One column of a CSV of samples spaced dt apart (checked against a t_s column if
-    any); with ``with_table`` also the whole file as ``read_table`` gives it, read once."""
+    any), at most ``max_samples`` of them (``why``: the reason, for the message); with
+    ``with_table`` also the whole file as ``read_table`` gives it, read once."""
     path = Path(path)
-    table = read_table(path)
+    # + 1: hocp's own files end in a row whose DAC value is empty (NaN)
+    table = read_table(path, max_samples + 1, why)
     if column not in table:
-        raise InputError(f"{path}: no column '{column}' (columns: {', '.join(table)})")
+        raise InputError(f"{path}: no column '{column}' (has {describe_columns(list(table))})")
     values = table[column]
     if values.size and np.isnan(values[-1]):   # hocp's own files: the last sample holds no interval
         values = values[:-1]

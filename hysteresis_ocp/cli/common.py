@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import io
 from ..config import load_config
-from ..errors import InputError
+from ..errors import MAX_DRIVE_SAMPLES, InputError
 from ..plant import chain
 
 
@@ -43,7 +43,8 @@ def read_dac_csv(path, plant):
     where it leaves the DAC range (the rig would clip it without a word), and the whole
     file's columns."""
     u, table = io.read_signal_csv(path, "V_dac_V", 1.0 / plant.rig.sample_rate_Hz,
-                                  with_table=True)
+                                  with_table=True, max_samples=MAX_DRIVE_SAMPLES,
+                                  why="samples of a drive, simulated one by one")
     drive = table.get("drive")
     if drive is not None and np.any(drive == 0):
         raise InputError(f"{path}: a playback file (hocp solve's protocol, then drive, for a "

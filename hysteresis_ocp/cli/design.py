@@ -13,7 +13,7 @@ from ..config.loader import packaged_config_dir, resolve_config_path
 from ..control import ClosedLoop, PIGains
 from ..control import design as D
 from ..control.pi import pi_frequency_response
-from ..errors import InputError, check_frequency, sample_count
+from ..errors import InputError, check_amplitude, check_frequency, sample_count
 from .. import io
 from ..control import plots
 from ..ocp.problem import sine_reference
@@ -219,7 +219,7 @@ def run_track(args) -> int:
     amp_um = ref.amplitude_m * 1e6 if args.amplitude is None else args.amplitude
     dt = 1.0 / plant.rig.sample_rate_Hz
     check_frequency(args.freq, plant.rig.sample_rate_Hz)
-    check_positive(amp_um, "--amplitude")
+    check_amplitude(amp_um, 1e-6, plant.geometry.length_m, "--amplitude", "um")
     controller = args.controller.replace("-", "_")
     if controller == "pi" and args.feedforward is not None:
         raise InputError("--feedforward: not used by --controller pi (use hybrid or open-loop)")

@@ -41,9 +41,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# the most of an error line printed: messages quote input with bounds of their own
+# (config.loader.snippet); this only keeps a line a line if one does not
+MAX_MESSAGE_CHARS = 1000
+
+
+def refuse_empty(parser: argparse.ArgumentParser, args) -> None:
+    """Exit 2 naming the first option (or argument) given as an empty string: ``--out ''``
+    would otherwise mean the default folder, and an empty path is never meant."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for action in sub.choices[args.command]._actions:
+        value = getattr(args, action.dest, None)
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, str) and not v.strip() for v in values):
+            name = action.option_strings[0] if action.option_strings else action.metavar or action.dest
+            parser.exit(2, f"hocp {args.command}: error: {name} '': empty; name "
+                        f"{'a value' if action.option_strings else 'a file'}\n")
+
+
+def one_line(message: str) -> str:
+    text = " ".join(str(message).split())
+    return text if len(text) <= MAX_MESSAGE_CHARS else text[:MAX_MESSAGE_CHARS - 3] + "..."
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    refuse_empty(parser, args)
     # numpy's floating-point warnings ("overflow encountered in exp") would precede the
     # one-line error: the non-finite values they announce are refused where they arise
     try:
@@ -51,7 +75,7 @@ def main(argv=None) -> int:
             warnings.filterwarnings("ignore", category=RuntimeWarning, message=".* encountered in ")
             return args.run(args)
     except USER_ERRORS as exc:
-        print(f"hocp {args.command}: error: {exc}", file=sys.stderr)
+        print(f"hocp {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"hocp {args.command}: interrupted (results already in place are kept)",
@@ -59,7 +83,8 @@ def main(argv=None) -> int:
         return 130
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"hocp {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"hocp {args.command}: error: {one_line(f'{where}{exc.strerror or exc}')}",
+              file=sys.stderr)
         return 2
     except Exception as exc:            # noqa: BLE001 - one line, not a traceback
         if os.environ.get("HOCP_TRACEBACK"):

@@ -16,7 +16,7 @@ from tqdm import tqdm
 from ..errors import InputError
 from .. import io
 from ..experiment import tables
-from ..experiment.sweep import Experiment, run_units
+from ..experiment.sweep import MAX_CASES, Experiment, run_units
 
 HELP = """Run an experiment file: every case (frequency, periods, amplitude) and every
 combination of its swept config keys, with each listed controller (PI, open-loop optimal,
@@ -44,6 +44,8 @@ def add_parser(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="discard the folder's results of an earlier or different experiment "
                         "and start over")
+    p.add_argument("--max-cases", type=int, default=MAX_CASES, metavar="N",
+                   help=f"run up to N cases (cases x swept combinations; default {MAX_CASES})")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(run=run)
 
@@ -53,11 +55,11 @@ def run(args) -> int:
     path = Path(args.experiment)
     if not path.exists():
         raise InputError(f"{path}: no such experiment file")
-    exp = Experiment.load(path)
+    exp = Experiment.load(path, args.max_cases)
     if args.plant is not None:
         plant = Path(args.plant)
         spec = exp.spec.model_copy(update={"plant": str(plant.resolve()) if plant.exists() else args.plant})
-        exp = Experiment.from_spec(spec, path)
+        exp = Experiment.from_spec(spec, path, args.max_cases)
     jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
     if jobs < 1:
         raise InputError(f"--jobs {jobs}: must be >= 1")

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, check_frequency, sample_count
+from ..errors import MAX_DRIVE_SAMPLES, InputError, check_frequency, sample_count
 from .. import io
 from ..experiment import plots
 from ..experiment.facts import magnetization_peak_current
@@ -37,7 +37,7 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-MAX_SAMPLES = 1_000_000
+MAX_SAMPLES = MAX_DRIVE_SAMPLES
 
 
 def run(args) -> int:

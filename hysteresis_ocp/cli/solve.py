@@ -13,7 +13,7 @@ import numpy as np
 
 from ..config import load_config, validate_config
 from ..config.loader import deep_merge, override_config
-from ..errors import InputError, check_frequency
+from ..errors import InputError, check_amplitude, check_frequency
 from .. import io
 from ..experiment import plots
 from ..ocp.continuation import solve_with_continuation
@@ -138,8 +138,8 @@ def run(args) -> int:
     if args.window is not None and (route == "field" or cfg.ocp.continuation_widths_A_per_m):
         raise InputError(f"--window {args.window}: windows need the voltage input without "
                          "continuation (ocp.continuation_widths_A_per_m empty)")
-    if args.amplitude is not None and not args.amplitude > 0:
-        raise InputError(f"--amplitude {args.amplitude:g}: must be > 0 (micrometres)")
+    if args.amplitude is not None:
+        check_amplitude(args.amplitude, 1e-6, cfg.geometry.length_m, "--amplitude", "um")
     if args.periods is not None and not args.periods > 0:
         raise InputError(f"--periods {args.periods:g}: must be > 0")
     folder = io.ResultFolder(args.out or default_folder(args), args.force)

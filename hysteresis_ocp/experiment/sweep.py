@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import re
 import time
 import traceback
@@ -36,7 +37,7 @@ from ..config.loader import (ConfigError, at_key_path, deep_merge, format_valida
 from ..config.schema import ActuatorConfig
 from ..control.closed_loop import CONTROLLERS, ClosedLoop
 from ..control.pi import PIGains
-from ..errors import InputError, check_frequency, sample_count
+from ..errors import InputError, check_amplitude, check_frequency, sample_count
 from ..fit import Parameters
 from ..ocp import tracking_problem
 from ..ocp.continuation import solve_with_continuation, stage_configs
@@ -167,15 +168,21 @@ def _id_value(v) -> str:
     return f"{text[:24]}~{hashlib.sha256(text.encode()).hexdigest()[:7]}"
 
 
+# cases (cases x swept combinations) a file may expand to unless --max-cases lifts it:
+# each is a simulation and a solve of seconds to minutes, and every one is validated up
+# front (1e6 took minutes before the first ran)
+MAX_CASES = 1000
+
+
 class Experiment:
     """A validated experiment: its spec, where it came from, and its units of work."""
 
-    def __init__(self, spec: ExperimentSpec, source: Path):
+    def __init__(self, spec: ExperimentSpec, source: Path, max_cases: int | None = None):
         self.spec, self.source = spec, source
-        self.units = self._units()
+        self.units = self._units(max_cases)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Experiment":
+    def load(cls, path: str | Path, max_cases: int | None = MAX_CASES) -> "Experiment":
         path = Path(path)
         data = read_yaml(path)
         if not isinstance(data, dict):
@@ -184,11 +191,12 @@ class Experiment:
             spec = ExperimentSpec.model_validate(data)
         except ValidationError as err:
             raise ConfigError(format_validation_error(str(path), err)) from None
-        return cls.from_spec(spec, path)
+        return cls.from_spec(spec, path, max_cases)
 
     @classmethod
-    def from_spec(cls, spec: ExperimentSpec, path: Path) -> "Experiment":
-        exp = cls(spec, path)
+    def from_spec(cls, spec: ExperimentSpec, path: Path,
+                  max_cases: int | None = MAX_CASES) -> "Experiment":
+        exp = cls(spec, path, max_cases)
         dumps = []
         for u in exp.units:                  # every config of every unit is valid, up front
             design, plant = exp.configs(u)
@@ -199,6 +207,8 @@ class Experiment:
             check_frequency(u["frequency_Hz"], rates[0], f"{path}: cases: frequency_Hz")
             sample_count(u["periods"], u["frequency_Hz"], 1.0 / rates[0],
                          f"{path}: cases ({u['id']}): periods")
+            check_amplitude(u["amplitude_m"], 1.0, plant.geometry.length_m,
+                            f"{path}: cases ({u['id']}): amplitude_m", "m")
             if any(c != "pi" for c in spec.controllers):
                 stage_configs(design)        # a design kernel the optimizer can take
             if spec.calibration is not None:
@@ -241,9 +251,14 @@ class Experiment:
         text = json.dumps([self.spec.model_dump(), self._dumps], sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    def _units(self) -> list[dict]:
+    def _units(self, max_cases: int | None = None) -> list[dict]:
         s = self.spec
         keys = list(s.sweep)
+        n = len(s.cases) * math.prod(len(v) for v in s.sweep.values())
+        if max_cases is not None and n > max_cases:
+            sizes = " x ".join(str(len(v)) for v in [s.cases, *s.sweep.values()])
+            raise ConfigError(f"{self.source}: {n} cases ({sizes}); at most {max_cases} "
+                              f"unless --max-cases {n} lifts the cap")
         combos = list(itertools.product(*(s.sweep[k] for k in keys))) or [()]
         units = []
         for case in s.cases:

@@ -22,12 +22,16 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import csv_header, numeric_rows, read_csv_rows
+from ..io import csv_header, describe_columns, numeric_rows, read_csv_rows
 
 CURRENT = ("i_meas_A", "i_A")
 DISPLACEMENT = ("y_meas_m", "y_m")
 VOLTAGE = ("V_dac_V", "V_amp_V")
 MIN_SAMPLES = 20
+# every evaluation of the fit simulates every sample of every recording, and a fit makes
+# tens of them: 2e5 samples (20 s at 10 kHz) is hundreds of periods of any drive a fit
+# needs (docs/fit.md's recordings: 3-5 periods)
+MAX_SAMPLES = 200_000
 COLUMNS_HELP = ("t_s, a current (i_meas_A or i_A), a displacement (y_meas_m or y_m), "
                 "optionally V_dac_V or V_amp_V")
 
@@ -62,7 +66,8 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
     """Read and check a recording; any problem is an InputError naming the file and
     the column."""
     path = Path(path)
-    rows = read_csv_rows(path)
+    rows = read_csv_rows(path, MAX_SAMPLES, "samples a recording may have: every fit "
+                         "evaluation simulates each")
     if not rows:
         raise InputError(f"{path}: empty file (needs columns {COLUMNS_HELP})")
     header = csv_header(rows, path)
@@ -71,10 +76,11 @@ def read_recording(path: str | Path, sample_rate_Hz: float) -> Recording:
         found = [c for c in options if c in header]
         if not found:
             raise InputError(f"{path}: no {role} column ({' or '.join(options)}); needs "
-                             f"{COLUMNS_HELP}; has {', '.join(header)}")
+                             f"{COLUMNS_HELP}; has {describe_columns(header)}")
         cols[role] = found[0]
     if "t_s" not in header:
-        raise InputError(f"{path}: no column 't_s'; needs {COLUMNS_HELP}; has {', '.join(header)}")
+        raise InputError(f"{path}: no column 't_s'; needs {COLUMNS_HELP}; has "
+                         f"{describe_columns(header)}")
     data = numeric_rows(rows, header, path)
     n = data.shape[0]
     if n < MIN_SAMPLES:
