@@ -205,6 +205,7 @@ def numeric_rows(rows: list[list[str]], header: list[str], path: str | Path) -> 
     long row, or a cell that is not a number (``parse_number``), is an InputError naming
     the file, its line and the column."""
     data = np.empty((len(rows) - 1, len(header)))
+    named = all(_COLUMN.match(h) for h in header)
     for line, r in enumerate(rows[1:], start=2):
         if len(r) != len(header):
             raise InputError(f"{path}: row {line} has {len(r)} values; the header has "
@@ -213,8 +214,10 @@ def numeric_rows(rows: list[list[str]], header: list[str], path: str | Path) -> 
             try:
                 data[line - 2, j] = parse_number(v)
             except ValueError:
-                column = f"'{name}'" if _COLUMN.match(name) else f"{j + 1}"
-                raise InputError(f"{path}: row {line}, column {column}: "
+                if not named:       # not a CSV of samples: none of its content is quoted
+                    raise InputError(f"{path}: row {line} is not numbers under a header of "
+                                     "column names (not a CSV of samples?)") from None
+                raise InputError(f"{path}: row {line}, column '{name}': "
                                  f"{snippet(v.strip(), 20)} is not a number") from None
     return data
 

@@ -58,8 +58,7 @@ IPOPT_OPTIONS = frozenset("""
 # linear solvers that write files: MA77 keeps its factors out of core, in files
 FILE_WRITING_SOLVERS = frozenset({"ma77"})
 
-_ALLOWED = ("IPOPT's numerical options (tolerances, barrier, line search, scaling, "
-            "warm start, linear solvers but ma77), listed in config/ipopt_options.py")
+_ALLOWED = "allowed: IPOPT's numerical options, listed in hysteresis_ocp/config/ipopt_options.py"
 
 
 def refused_ipopt_option(key: str, value) -> str | None:
@@ -70,7 +69,7 @@ def refused_ipopt_option(key: str, value) -> str | None:
         touches = any(w in key for w in ("file", "lib", "print_user", "print_options"))
         why = ("names, reads or writes a file or a library" if touches
                else "not an IPOPT option hocp passes on")
-        return f"{name}: {why}; allowed: {_ALLOWED}"
+        return f"{name}: {why} ({_ALLOWED})"
     if key == "linear_solver" and str(value).lower() in FILE_WRITING_SOLVERS:
-        return f"{name}: {value} writes its factors to files; any other IPOPT linear solver"
+        return f"{name}: ma77 writes its factors to files (allowed: the other linear solvers)"
     return None

@@ -155,7 +155,7 @@ def read_yaml(path: str | Path) -> Any:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     if len(raw) > MAX_FILE_BYTES:
-        raise ConfigError(f"{path}: larger than {MAX_FILE_BYTES >> 10} KiB, the most a config "
+        raise ConfigError(f"{path}: larger than {MAX_FILE_BYTES >> 20} MiB, the most a config "
                           "or experiment file may have")
     try:
         text = raw.decode("utf-8")
@@ -169,7 +169,7 @@ def parse_yaml(text: str, source: str = "<text>") -> Any:
     PyYAML's 1.1 rules make them strings), a key twice in a mapping is an error, and
     the bounds MAX_FILE_BYTES, MAX_DEPTH and MAX_VALUES hold."""
     if len(text) > MAX_FILE_BYTES:
-        raise ConfigError(f"{source}: longer than {MAX_FILE_BYTES >> 10} KiB, the most a config "
+        raise ConfigError(f"{source}: longer than {MAX_FILE_BYTES >> 20} MiB, the most a config "
                           "may have")
     try:
         return yaml.load(text, Loader=_Loader)

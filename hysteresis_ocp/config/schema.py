@@ -336,7 +336,7 @@ class Ipopt(Section):
     mu_strategy: Literal["monotone", "adaptive"] = Field(
         "adaptive", description="barrier parameter update: adaptive (default; up to 2.4x "
         "fewer iterations on the paper's cases, docs/ocp.md) or IPOPT's monotone")
-    options: dict[str, Union[int, float, Annotated[str, Field(max_length=64)]]] = Field(
+    options: dict[str, Union[int, float, str]] = Field(
         default_factory=dict, description="further IPOPT options, passed as they are; only "
         "those that cannot touch the file system (IPOPT_OPTIONS)")
 
