@@ -50,7 +50,7 @@ def test_bad_config_file(tmp_path):
     cfg = tmp_path / "bad.yaml"
     cfg.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\nstructure: {{lumped: {{mass_kg: -1}}}}\n")
     assert_clean_error(hocp("simulate", "--freq", "100", "--plant", str(cfg)),
-                       "structure.lumped.mass_kg", "greater than 0")
+                       "structure.lumped.mass_kg", "greater than or equal to 1e-09")
 
 
 def test_binary_files_are_clean_errors(tmp_path):

@@ -148,7 +148,7 @@ def test_ipopt_options_that_touch_files_are_refused(tmp_path, option):
     key = option.strip("{").split(":")[0]
     line = assert_refused(hocp("solve", "--freq", "1000", "--config", str(cfg),
                                "--out", str(tmp_path / "o")),
-                          f"ocp.ipopt: options.{key}", "allowed")
+                          f"ocp.ipopt.options: {key}: ", "allowed")
     assert "ipopt_options.py" in line or "the other linear solvers" in line
     assert victim.read_text() == "precious" and not (tmp_path / "o").exists()
 

@@ -25,6 +25,7 @@ class ConfigError(ValueError):
 MAX_FILE_BYTES = 1 << 20
 MAX_DEPTH = 32
 MAX_VALUES = 100_000
+MAX_EXTENDS = 16            # configs in an extends: chain (the packaged rig's: 3)
 # the most of a file's content an error message quotes (a key, a value)
 SNIPPET_CHARS = 40
 
@@ -289,6 +290,8 @@ def read_config_data(path: Path, _seen=()) -> dict:
         raise ConfigError(f"{path}: extends: {base_name} is a folder, not a config file")
     if base.resolve() in _seen:
         raise ConfigError(f"{path}: extends: {base_name} forms a cycle")
+    if len(_seen) >= MAX_EXTENDS:
+        raise ConfigError(f"{path}: extends: a chain of more than {MAX_EXTENDS} configs")
     base_data = read_config_data(base, (*_seen, path.resolve()))
     if not isinstance(base_data, dict):
         raise ConfigError(f"{path}: extends: {base_name} is not a mapping of sections")
@@ -306,7 +309,7 @@ def override_config(cfg: ActuatorConfig, items: list[str], option: str = "--set"
         key, eq, value = item.partition("=")
         if not (eq and key.strip()):
             raise ConfigError(f"{option} {item}: expected KEY=VALUE, e.g. ocp.output=measurement")
-        source = f"{option} {item}"
+        source = f"{option} {item if len(item) <= 80 else item[:77] + '...'}"
         cfg = validate_config(deep_merge(cfg.model_dump(), at_key_path(key.strip(),
                                                                         parse_yaml(value, source))),
                               source)

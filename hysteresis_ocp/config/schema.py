@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .ipopt_options import refused_ipopt_option
 
@@ -328,6 +328,9 @@ class Reference(Section):
                                "needs milliseconds, 1 s is 10^4 rig samples", default=5e-4)
 
 
+OWN_KEYS = frozenset({"max_iter", "tol", "print_level", "mu_strategy"})
+
+
 class Ipopt(Section):
     max_iter: int = Field(200, ge=1, le=100_000)
     tol: float = bounded(0, 1, "IPOPT's convergence tolerance (scaled)", low_open=True,
@@ -343,15 +346,20 @@ class Ipopt(Section):
     @model_validator(mode="after")
     def _no_shadowed_options(self):
         # these have their own keys; in `options` they would be overwritten or fight them
-        own = sorted(set(self.options) & {"max_iter", "tol", "print_level", "mu_strategy"})
+        own = sorted(set(self.options) & OWN_KEYS)
         if own:
             raise ValueError(f"options.{own[0]}: set ocp.ipopt.{own[0]} instead (it has its "
                              "own key)")
-        for key, value in self.options.items():
-            refusal = refused_ipopt_option(key, value)
-            if refusal:
-                raise ValueError(f"options.{refusal}")
         return self
+
+    @field_validator("options")
+    @classmethod
+    def _whitelisted(cls, options):
+        for key, value in options.items():
+            refusal = None if key in OWN_KEYS else refused_ipopt_option(key, value)
+            if refusal:
+                raise ValueError(refusal)
+        return options
 
 
 class OCP(Section):
