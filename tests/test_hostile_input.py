@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from conftest import CONFIGS, config_data
-from test_cli import hocp
+from test_cli import assert_clean_error, hocp
 from hysteresis_ocp import io
 from hysteresis_ocp.cli import main as cli_main
 from hysteresis_ocp.config import ConfigError, load_config, validate_config
@@ -30,13 +30,17 @@ MAX_LINE = 300
 
 def assert_refused(proc, *fragments):
     """Exit 2, one short line without a traceback, naming each fragment."""
-    assert proc.returncode == 2, proc.stderr[-2000:]
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
-    assert len(lines[0]) < MAX_LINE, lines[0]
-    for f in fragments:
-        assert f in lines[0], lines[0]
-    return lines[0]
+    assert_clean_error(proc, *fragments)
+    line = proc.stderr.strip()
+    assert len(line) < MAX_LINE, line
+    return line
+
+
+def refused_config(tmp_path, text, *fragments):
+    """``hocp simulate --config`` of a config file of ``text``, refused naming ``fragments``."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(text)
+    return assert_refused(hocp("simulate", "--freq", "100", "--config", str(cfg)), *fragments)
 
 
 @pytest.fixture
@@ -49,10 +53,8 @@ def secret_file(tmp_path):
 
 # --- resource exhaustion --------------------------------------------------------------
 def test_alias_bomb_in_a_config_is_refused_unexpanded(tmp_path):
-    cfg = tmp_path / "bomb.yaml"
-    cfg.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\n{BOMB}description: *i\n")
-    assert_refused(hocp("simulate", "--freq", "100", "--config", str(cfg)),
-                   "bomb.yaml", "more than 100000 values once its aliases are expanded")
+    refused_config(tmp_path, f"extends: {CONFIGS / 'oty77.yaml'}\n{BOMB}description: *i\n",
+                   "c.yaml", "more than 100000 values once its aliases are expanded")
 
 
 def test_alias_bomb_in_an_experiments_overrides_is_refused(tmp_path):
@@ -70,10 +72,8 @@ def test_a_value_that_contains_itself_is_refused():
 
 
 def test_deep_nesting_is_refused_without_recursion_error(tmp_path):
-    cfg = tmp_path / "deep.yaml"
-    cfg.write_text("name: deep\nmaterial: " + "[" * 5000 + "]" * 5000 + "\n")
-    assert_refused(hocp("simulate", "--freq", "100", "--config", str(cfg)),
-                   "deep.yaml", "nested deeper than 32 levels")
+    refused_config(tmp_path, "name: deep\nmaterial: " + "[" * 5000 + "]" * 5000 + "\n",
+                   "c.yaml", "nested deeper than 32 levels")
 
 
 @pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")
@@ -183,9 +183,7 @@ def test_a_non_config_file_is_never_echoed(tmp_path, secret_file, how):
 
 # --- silent nonsense -------------------------------------------------------------------
 def test_a_non_physical_coefficient_is_refused(tmp_path):
-    cfg = tmp_path / "a1.yaml"
-    cfg.write_text(f"extends: {CONFIGS / 'oty77.yaml'}\nforce: {{a1_N_per_A_m: 1.0e300}}\n")
-    assert_refused(hocp("simulate", "--freq", "100", "--config", str(cfg)),
+    refused_config(tmp_path, f"extends: {CONFIGS / 'oty77.yaml'}\nforce: {{a1_N_per_A_m: 1.0e300}}\n",
                    "force.a1_N_per_A_m", "less than or equal to 10000", "1e+300")
 
 
