@@ -3,18 +3,18 @@ that other tools read; input CSVs. Used by the identification, the experiments a
 from __future__ import annotations
 
 import csv
-from collections import Counter
 import json
 import os
 import re
 import shutil
 import tempfile
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from .config.loader import snippet
-from .errors import InputError
+from .errors import MAX_HORIZON_SAMPLES, InputError
 
 
 MARKER = ".hocp-results"
@@ -130,10 +130,10 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
 
 # A data file is read with bounds, never whole and unchecked: a device (/dev/zero), a
 # line without end or a file of millions of rows is refused at the bound, named.
-MAX_DATA_BYTES = 256 << 20          # a 1e6-sample simulate.csv is about 150 MB
+MAX_DATA_BYTES = 256 << 20          # a 1e6-sample simulate.csv is over 100 MB
 MAX_LINE_CHARS = 1 << 16
-# hocp's own files: the longest horizon any command builds (errors.MAX_HORIZON_SAMPLES)
-MAX_TABLE_ROWS = 10_000_001
+# hocp's own files: the longest horizon any command builds, and the last row of a DAC file
+MAX_TABLE_ROWS = MAX_HORIZON_SAMPLES + 1
 
 
 def read_csv_rows(path: str | Path, max_rows: int = MAX_TABLE_ROWS,

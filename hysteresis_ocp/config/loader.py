@@ -18,8 +18,8 @@ class ConfigError(ValueError):
     file, the key path and what is allowed."""
 
 
-# Bounds on what a config or experiment file may be: the packaged ones are under 5 KiB,
-# at most 6 levels deep and under 300 values. Beyond these a file is not a config but a
+# Bounds on what a config or experiment file may be: the packaged ones are under 3 KiB,
+# at most 5 levels deep and under 150 values. Beyond these a file is not a config but a
 # mistake or an attack (/dev/zero, a "billion laughs" alias bomb, 5000 nested brackets),
 # refused before it costs memory, a RecursionError or minutes of validation.
 MAX_FILE_BYTES = 1 << 20
