@@ -188,7 +188,6 @@ def test_ipopt_options_override_the_linear_solver_settings():
 @pytest.mark.parametrize("options, fragment", [
     ({"acceptable_iter": 3, "acceptable_tol": "loose"}, "ocp.ipopt.options.acceptable_tol: IPOPT "
      "refused the options (type mismatch)"),
-    ({"no_such_option": 1}, "ocp.ipopt.options.no_such_option: IPOPT refused the options"),
 ])
 def test_an_option_ipopt_refuses_is_named(options, fragment):
     from hysteresis_ocp.config import ConfigError

@@ -24,9 +24,9 @@ MAX_PROTOCOL_SAMPLES = 1_000_000
 MAX_FIELD = 1e7
 # Magnetizations, A/m: above FeCo's 1.95e6 A/m, the largest saturation of any bulk material.
 MAX_MAGNETIZATION = 3e6
-# each quadrature point is a moment fraction integrated every plant step; 1e4 is four
-# times the rig's 24 x 96 grid and the quadrature has converged far below it
-# (experiments/quadrature_convergence.py)
+# each quadrature point is a moment fraction integrated every plant step; 1e4 admits
+# experiments/quadrature_convergence.py's 48 x 192 reference grid, four times the rig's
+# 24 x 96
 MAX_KERNELS = 10_000
 
 
@@ -51,7 +51,7 @@ class LogNormalDensity(Section):
                            "distribution", low_open=True)
     span_std: float = bounded(1, 10, "grid half-width in standard deviations; within 1 std "
                               "a third of the density is lost, beyond 10 the tails hold "
-                              "under 1e-23 of it", default=4.0)
+                              "about 1e-23 of it", default=4.0)
 
 
 class NormalDensity(Section):
@@ -63,7 +63,7 @@ class NormalDensity(Section):
                                  low_open=True)
     span_std: float = bounded(1, 10, "grid half-width in standard deviations; within 1 std "
                               "a third of the density is lost, beyond 10 the tails hold "
-                              "under 1e-23 of it", default=4.0)
+                              "about 1e-23 of it", default=4.0)
 
 
 class TabulatedDensity(Section):
@@ -102,8 +102,9 @@ class Grid(Section):
         "frozen out of the state. A run that leaves the window is an error. null: every "
         "kernel is a state")
     window_margin_widths: float = bounded(0, 1000, "kernels within this many switching "
-                                          "widths of the window stay states; 1000 widths "
-                                          "keep every kernel a design kernel can reach",
+                                          "widths of the window stay states; at most 1000 "
+                                          "(1000 of the design's 1 kA/m widths is 1e6 A/m, "
+                                          "wider than the fields an actuator sees)",
                                           low_open=True, default=6.0)
 
     @model_validator(mode="after")
@@ -114,8 +115,7 @@ class Grid(Section):
         n = self.n_coercive * self.n_interaction
         if n > MAX_KERNELS:
             raise ValueError(f"n_coercive x n_interaction is {n} kernels; at most {MAX_KERNELS} "
-                             "(each is a state of every plant step; the quadrature has "
-                             "converged long before)")
+                             "(each is a state integrated at every plant step)")
         return self
 
 
@@ -157,8 +157,8 @@ class Geometry(Section):
 
 
 class Coil(Section):
-    turns_per_m: float = bounded(1, 1e7, "N/l: field per coil current, (A/m)/A; 1e7 "
-                                 "turns per metre would need a 0.1 um wire")
+    turns_per_m: float = bounded(1, 1e7, "N/l: field per coil current, (A/m)/A; at 1e7 "
+                                 "one ampere makes 12.6 T, beyond any actuator coil")
     resistance_ohm: float = bounded(1e-6, 1e6, "series resistance of coil and leads, ohm; "
                                     "from the micro-ohms of thick copper leads to a megohm, "
                                     "which no drive coil has")
@@ -188,9 +188,10 @@ class Lumped(Section):
     stiffness_N_per_m: float = bounded(1e-3, 1e12, "k in (14), rod and load in series, "
                                        "N/m; up to 1e12 N/m, a 1 m^2 steel block 0.2 m long")
     mass_kg: float = bounded(1e-9, 1e4, "m in (14), the moving mass, kg; from 1 ug to 10 t")
-    damping_N_s_per_m: float = bounded(0, 1e9, "c in (14), N s/m; 1e9 N s/m damps the "
-                                       "stiffest allowed structure critically below 100 Hz "
-                                       "even at the smallest mass")
+    damping_N_s_per_m: float = bounded(0, 1e9, "c in (14), N s/m; c/k is a time constant, "
+                                       "and 1e9 N s/m on the stiffest allowed structure is "
+                                       "1 ms: overdamped above 160 Hz, beyond any "
+                                       "structure's damping")
 
 
 class Rod(Section):
@@ -201,8 +202,9 @@ class Rod(Section):
     density_kg_per_m3: float = bounded(10, 3e4, "rho of the rod, kg/m^3; from aerogels to "
                                        "above osmium (22.6e3 kg/m^3)")
     damping_Pa_s: float = bounded(0, 1e9, "Kelvin-Voigt coefficient c_D in (11), Pa s; c_D/E "
-                                  "is a relaxation time, and 1e9 Pa s on the stiffest rod is "
-                                  "1 ms, an overdamped rod above 1 kHz")
+                                  "is a relaxation time, and 1e9 Pa s on the stiffest rod "
+                                  "(diamond) is 0.8 ms: overdamped above 200 Hz, beyond any "
+                                  "material's internal friction")
     tip_stiffness_N_per_m: float = bounded(0, 1e12, "k_L in (13), N/m; up to 1e12 N/m, a 1 "
                                            "m^2 steel block 0.2 m long")
     tip_damping_N_s_per_m: float = bounded(0, 1e9, "c_L in (13), N s/m; as the lumped damping")
@@ -414,7 +416,7 @@ class PI(Section):
     length (1 ppm of the 0.1 m rod = 0.1 um). Defaults: the paper's gains (Section 4.1)."""
 
     K_P_V_per_ppm: float = bounded(0, 1e3, "proportional gain, DAC volts per ppm; 1e3 V/ppm "
-                                   "saturates any DAC at 0.01 ppm of error", low_open=True,
+                                   "saturates a 10 V DAC at 0.01 ppm of error", low_open=True,
                                    default=2e-2)
     integral_time_s: float = bounded(0, 1e6, "K_P / K_I, s (the paper's 30 s); at most 1e6 s, "
                                      "longer than any run", low_open=True, default=30.0)
