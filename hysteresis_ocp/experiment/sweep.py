@@ -170,7 +170,7 @@ def _id_value(v) -> str:
 
 # cases (cases x swept combinations) a file may expand to unless --max-cases lifts it:
 # each is a simulation and a solve of seconds to minutes, and every one is validated up
-# front (1e6 took minutes before the first ran)
+# front, before the first runs
 MAX_CASES = 1000
 
 
