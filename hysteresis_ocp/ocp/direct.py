@@ -366,6 +366,8 @@ class MultipleShooting:
                 # no multipliers of the output gain: nothing uses them, and the condensed
                 # coupling constraints have only the derivatives given to IPOPT
                 "calc_lam_p": False,
+                # no ipopt.opt from the working folder: options come from the config only
+                "ipopt.option_file_name": "",
                 "jac_g": self.jac_g, "hess_lag": self.hessian_function(self.hessian == "exact"),
                 # MUMPS: METIS ordering (ICNTL(7) = 5; per iteration at 1 kHz, 25 / 105 /
                 # 205 samples: 105 / 260 / 540 ms against AMD's 114 / 314 / 931 ms) and
