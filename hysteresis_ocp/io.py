@@ -271,10 +271,41 @@ def _finite(o):
 
 
 def write_mat(path: Path, arrays: dict) -> None:
-    """Named arrays and scalars to a MATLAB .mat file (scipy.io, imported on first use)."""
+    """Named arrays, scalars and structs (nested dicts) to a MATLAB .mat file (scipy.io,
+    imported on first use).
+
+    The convention of every .mat file hocp writes: each vector has an abscissa of its own
+    length beside it (``t..._s`` for signals, ``f..._Hz`` for frequency responses), so
+    that ``plot(t_s, V_dac_V)`` works; a vector without one is refused (ValueError), and
+    so is a matrix."""
     import scipy.io
 
+    _check_abscissae(arrays, path.name)
     scipy.io.savemat(path, arrays)
+
+
+def _check_abscissae(arrays: dict, where: str) -> None:
+    vectors = {k: np.asarray(v) for k, v in arrays.items() if not isinstance(v, dict)}
+    lengths = {v.size for k, v in vectors.items()
+               if v.ndim == 1 and ((k.startswith("t") and k.endswith("_s"))
+                                   or (k.startswith("f") and k.endswith("_Hz")))}
+    for k, v in vectors.items():
+        if v.ndim > 1 or (v.ndim == 1 and v.size not in lengths):
+            raise ValueError(f"{where}: {k} ({v.shape}) has no time or frequency vector "
+                             "of its length")
+    for k, v in arrays.items():
+        if isinstance(v, dict):
+            _check_abscissae(v, f"{where}.{k}")
+
+
+def write_table(folder: Path, stem: str, columns: dict, scalars: dict | None = None) -> list[str]:
+    """The columns (equal lengths, the first the abscissa, names with units) as
+    ``<stem>.csv`` and, with ``scalars`` (numbers only), as ``<stem>.mat``: the one
+    convention of every command's tables. Returns the file names written."""
+    write_csv(Path(folder) / f"{stem}.csv", columns)
+    arrays = {k: np.asarray(v, float) for k, v in columns.items()}
+    write_mat(Path(folder) / f"{stem}.mat", {**arrays, **(scalars or {})})
+    return [f"{stem}.csv", f"{stem}.mat"]
 
 
 def _jsonable(o):

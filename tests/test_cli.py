@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import CONFIGS
@@ -103,8 +104,8 @@ def test_run_writes_results_and_never_overwrites(quick_config, tmp_path):
     proc = hocp("simulate", "--plant", str(quick_config), "--freq", "500", "--amplitude", "1",
                 "--periods", "3", "--out", str(out), "--quiet")
     assert proc.returncode == 0 and proc.stdout == "", proc.stderr
-    assert {p.name for p in out.iterdir()} == {".hocp-results", "simulate.csv", "summary.json", "loops.png",
-                                                "signals.png"}
+    assert {p.name for p in out.iterdir()} == {".hocp-results", "simulate.csv", "simulate.mat",
+                                                "summary.json", "loops.png", "signals.png"}
     rows = list(csv.DictReader(open(out / "simulate.csv")))
     assert len(rows) == 61 and set(rows[0]) >= {"t_s", "V_dac_V", "i_A", "H_A_per_m",
                                                   "M_A_per_m", "y_m", "y_meas_m"}
@@ -177,7 +178,7 @@ def test_solve_writes_control_files(tmp_path):
     assert proc.returncode == 0 and summary["success"], proc.stderr
     assert summary["percent_rms_error_predicted"] < 0.1
     assert {p.name for p in out.iterdir()} == {".hocp-results", "control.csv", "control.mat", "summary.json",
-                                                "solve.png", "playback.csv"}
+                                                "solve.png", "playback.csv", "playback.mat"}
     assert [s["width_A_per_m"] for s in summary["continuation"]] == [10000.0, 3000.0, 1000.0]
     rows = list(csv.DictReader(open(out / "control.csv")))
     lead = summary["lead_in_samples"]
@@ -187,12 +188,16 @@ def test_solve_writes_control_files(tmp_path):
     assert max(abs(float(r["V_dac_V"])) for r in rows[:-1]) <= 10.0
     import scipy.io
     mat = scipy.io.loadmat(out / "control.mat")
-    assert mat["V_dac_V"].size == lead + 5 and mat["Ts_s"].item() == pytest.approx(1e-4)
+    assert mat["Ts_s"].item() == pytest.approx(1e-4) and mat["n_lead_in"].item() == lead
+    # every vector with a time vector of its own length; the last DAC value holds nothing
+    assert all(mat[k].size == mat["t_s"].size for k in ("V_dac_V", "i_A", "y_pred_m", "r_m"))
+    assert np.isnan(mat["V_dac_V"].ravel()[-1]) and mat["V_dac_V"].size == lead + 6
     # what a board plays: here no protocol, so the drive alone, from t = 0, no gaps
     play = list(csv.DictReader(open(out / "playback.csv")))
     assert [r["V_dac_V"] for r in play] == [r["V_dac_V"] for r in rows[:-1]]
     assert float(play[0]["t_s"]) == 0 and {r["drive"] for r in play} == {"1"}
-    assert mat["n_protocol"].item() == 0 and mat["V_playback_V"].size == lead + 5
+    pm = scipy.io.loadmat(out / "playback.mat")
+    assert pm["n_protocol"].item() == 0 and pm["V_dac_V"].size == pm["t_s"].size == lead + 5
 
 
 def test_force_never_replaces_a_folder_hocp_did_not_write(quick_config, tmp_path):
@@ -321,3 +326,17 @@ def test_a_run_that_overloads_the_coil_or_saturates_the_dac_says_so(quick_config
     assert s["adc_clipped_samples"] == s["samples"] + 1 and s["dac_saturated_samples"] == 0
     assert "the displacement's ADC clipped in 41 samples" in proc.stderr
     assert json.loads((tmp_path / "o/summary.json").read_text())["adc_clipped_samples"] == 0
+
+
+def test_mat_files_refuse_a_vector_without_its_time_vector(tmp_path):
+    """The .mat convention is enforced where the files are written."""
+    import scipy.io
+
+    from hysteresis_ocp import io as hio
+    hio.write_mat(tmp_path / "ok.mat", {"t_s": np.arange(3.0), "V_dac_V": np.ones(3), "Ts_s": 1e-4,
+                                        "fr": {"f_Hz": np.arange(2.0), "gain": np.ones(2)}})
+    assert scipy.io.loadmat(tmp_path / "ok.mat")["V_dac_V"].size == 3
+    with pytest.raises(ValueError, match="V_dac_V"):
+        hio.write_mat(tmp_path / "bad.mat", {"t_s": np.arange(3.0), "V_dac_V": np.ones(2)})
+    with pytest.raises(ValueError, match="gain"):
+        hio.write_mat(tmp_path / "bad.mat", {"fr": {"f_Hz": np.arange(2.0), "gain": np.ones(3)}})

@@ -111,7 +111,8 @@ def test_solve_indirect_writes_the_direct_outputs_and_history(tmp_path, quick_co
                 "--amplitude", "10", "--method", "indirect", "--out", str(out), "--quiet")
     summary = json.loads((out / "summary.json").read_text())
     assert {p.name for p in out.iterdir()} == {".hocp-results", "control.csv", "control.mat",
-                                                "summary.json", "solve.png", "playback.csv"}
+                                                "summary.json", "solve.png", "playback.csv",
+                                                "playback.mat"}
     assert summary["method"].startswith("indirect") and summary["input"] == "field"
     hist = summary["iteration_history"]
     assert len(hist) == summary["iterations"] + 1 and hist[-1]["cost"] == pytest.approx(summary["cost"])
@@ -119,7 +120,7 @@ def test_solve_indirect_writes_the_direct_outputs_and_history(tmp_path, quick_co
     # converged on the field path; its voltage (32) replayed through the amplifier's lag
     # misses by a few percent at 1 kHz (test_ocp_tracking: the field route on the real
     # amplifier), above ocp.acceptable_error_percent: the route's verdict is a failure
-    assert summary["solver_success"] and summary["percent_rms_error_predicted"] < 0.1
+    assert summary["converged"] and summary["percent_rms_error_predicted"] < 0.1
     assert summary["percent_rms_error_voltage_replayed"] > 1 and not summary["success"]
     assert proc.returncode == 1 and "replayed on the design model" in proc.stderr
 

@@ -306,16 +306,17 @@ def run_track(args) -> int:
                "max_abs_V_dac_V": float(np.nanmax(np.abs(s["V_dac"]))),
                **rig_limits(s, plant, loop.prepared().y_meas_remnant)}
     with folder as out:
-        io.write_csv(out / "track.csv", {
+        io.write_table(out, "track", {
             "t_s": res.t, "r_m": s["r"], "y_meas_m": s["y_meas"], "y_m": s["y"],
             "y_meas_nominal_m": s["y_meas_nominal"], "e_m": s["e"],
-            "u_V": s["u"], "u_ff_V": s["u_ff"], "V_dac_V": s["V_dac"], "i_A": s["i"]})
+            "u_V": s["u"], "u_ff_V": s["u_ff"], "V_dac_V": s["V_dac"], "i_A": s["i"]},
+            {"Ts_s": loop.dt, "n_lead_in": lead})
         io.write_json(out / "summary.json", summary)
         plots.tracking(out / "track.png", res, f"{plant.name}: {controller}, {args.freq:g} Hz",
                        start=lead)
     warn_limits("track", summary)
     if not args.quiet:
-        print(f"wrote {folder.path}/: track.csv, summary.json, track.png ({controller} on "
+        print(f"wrote {folder.path}/: track.csv/.mat, summary.json, track.png ({controller} on "
               f"{plant.name}: error {summary['percent_rms_error_measured']:.3g} % measured, "
               f"{summary['percent_rms_error_true']:.3g} % true)")
     return 0

@@ -74,10 +74,10 @@ def run(args) -> int:
     res = run_drive(act, u, prepared)
     sig = res.signals
     with folder as out:
-        io.write_csv(out / "simulate.csv", {
+        io.write_table(out, "simulate", {
             "t_s": res.t, "V_dac_V": sig["V_dac"], "V_amp_V": sig["V_amp"], "i_A": sig["i"],
             "H_A_per_m": sig["H"], "M_A_per_m": sig["M"], "y_m": sig["y"],
-            "y_meas_m": sig["y_meas"], "i_meas_A": sig["i_meas"]})
+            "y_meas_m": sig["y_meas"], "i_meas_A": sig["i_meas"]}, {"Ts_s": act.dt})
         summary = {
             "plant": plant.name, "drive": label, "samples": int(u.size),
             "sample_rate_Hz": plant.rig.sample_rate_Hz,
@@ -95,7 +95,7 @@ def run(args) -> int:
             ("displacement", sig["y"] * 1e6, "µm")], f"{plant.name}: {label}")
     warn_limits("simulate", summary)
     if not args.quiet:
-        print(f"wrote {folder.path}/: simulate.csv, summary.json, loops.png, signals.png "
+        print(f"wrote {folder.path}/: simulate.csv/.mat, summary.json, loops.png, signals.png "
               f"(y p-p {summary['displacement_peak_to_peak_m'] * 1e6:.1f} um, "
               f"i rms {summary['current_rms_A']:.2f} A)")
     return 0

@@ -32,9 +32,10 @@ current bound and the coil's rms rating. The drive starts ocp.reference.lead_in_
 the reference (rows with t < 0, reference empty). Writes control.csv (t, DAC voltage,
 current, field, predicted tracked output, predicted measurement y_meas_nominal_m about
 which hocp track's hybrid feeds back, reference), playback.csv (what a real-time board
-plays: the magnetization protocol, then the drive, from t = 0), summary.json (config, solver status,
-iterations, cost, times, percent RMS error by eq. 35 with the square root), control.mat
-and solve.png. Exits with 1 if IPOPT does not converge, or if the predicted error is
+plays: the magnetization protocol, then the drive, from t = 0), each also as .mat with
+the same vectors (a DAC value holds over its sample: the last is NaN in control),
+summary.json (config, success, converged, solver status, iterations, cost, times,
+percent RMS error by eq. 35 with the square root) and solve.png. Exits with 1 if IPOPT does not converge, or if the predicted error is
 above ocp.acceptable_error_percent (summary.json says so)."""
 
 
@@ -201,22 +202,17 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
                    "r_m": r.reference}
         if r.y_replay is not None:
             columns["y_replay_m"] = r.y_replay
-        io.write_csv(d / "control.csv", columns)
         # for a real-time board: the whole sequence it plays, the magnetization protocol
         # and then the drive, one DAC value per sample from t = 0, nothing missing
         dt = 1 / cfg.rig.sample_rate_Hz
         u_mag = magnetization_voltage(cfg.protocol, dt)
         play = np.concatenate([u_mag, r.u])
-        io.write_csv(d / "playback.csv", {"t_s": dt * np.arange(play.size), "V_dac_V": play,
-                                          "drive": np.arange(play.size) >= u_mag.size})
-        io.write_mat(d / "control.mat", {"t_s": r.t, "V_dac_V": r.u, "i_A": r.i,
-                                       "H_A_per_m": r.H, "y_pred_m": r.y,
-                                       "y_meas_nominal_m": y_meas_nominal,
-                                       "r_m": r.reference, "Ts_s": dt,
-                                       "V_playback_V": play, "n_protocol": u_mag.size})
+        io.write_table(d, "control", columns, {"Ts_s": dt, "n_lead_in": problem.lead_in})
+        io.write_table(d, "playback", {"t_s": dt * np.arange(play.size), "V_dac_V": play,
+                                       "drive": np.arange(play.size) >= u_mag.size},
+                       {"Ts_s": dt, "n_protocol": u_mag.size})
         io.write_json(d / "summary.json", {
-            "success": r.usable, "ipopt_success": None if indirect else r.success,
-            "solver_success": r.success, "status": r.status,
+            "success": r.usable, "converged": r.success, "status": r.status,
             "reference_achieved": r.reference_achieved, "method": r.method,
             "input": route, "output": problem.output, "frequency_Hz": args.freq,
             "percent_rms_error_voltage_replayed": r.replay_percent_rms_error,
@@ -265,7 +261,7 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
               f"{why}; results in {folder.path} are marked failed", file=sys.stderr)
         return 1
     if not args.quiet:
-        print(f"wrote {folder.path}/: control.csv, playback.csv, control.mat, summary.json, solve.png "
+        print(f"wrote {folder.path}/: control.csv/.mat, playback.csv/.mat, summary.json, solve.png "
               f"(predicted error {r.delivered_percent_rms_error:.3g} %, {r.iterations} iterations, "
               f"{time.perf_counter() - t_start:.1f} s)")
     return 0
