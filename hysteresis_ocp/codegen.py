@@ -27,7 +27,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .config.loader import ConfigError
+from .errors import ConfigError
 
 CC = os.environ.get("HOCP_CC", "gcc")
 FLAGS = ("-O2", "-fPIC", "-shared")

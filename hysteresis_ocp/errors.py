@@ -1,14 +1,30 @@
-"""Errors that reach a user as one line (no traceback) and a non-zero exit code."""
+"""Errors that reach a user as one line (no traceback) and a non-zero exit code, and the
+argument checks every layer shares.
+
+A leaf module: it imports nothing from the package, so that any layer (the HEM library,
+the file readers) can raise these without loading the others. The CLI maps each to exit
+code 2 and prints its message; library messages name the argument, not a CLI flag.
+"""
 from __future__ import annotations
 
 import math
 
-from .config.loader import ConfigError
-from .plant.actuator import CoilSolveError, ModelRangeError
+
+class ConfigError(ValueError):
+    """A config or input file that cannot be used; the message is one line naming the
+    file, the key path and what is allowed."""
 
 
 class InputError(ValueError):
     """A bad argument or data file; the message names it and what is allowed."""
+
+
+class ModelRangeError(ValueError):
+    """A run left the range in which the (reduced) model is valid."""
+
+
+class CoilSolveError(ValueError):
+    """The coil's implicit flux balance was not solved to its residual limit."""
 
 
 USER_ERRORS = (ConfigError, InputError, ModelRangeError, CoilSolveError)

@@ -296,7 +296,7 @@ def run_track(args) -> int:
     s = res.signals
     lead = int(np.sum(t < -1e-12)) if args.feedforward is not None else 0
     summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
-               "freq_Hz": args.freq, "amplitude_m": amp_um * 1e-6,
+               "frequency_Hz": args.freq, "amplitude_m": amp_um * 1e-6,
                "samples": int(r.size - 1), "lead_in_samples": lead,
                "feedback_about": {"pi": "reference", "open_loop": None}.get(
                    controller, "reference" if y_nominal is None else "y_meas_nominal_m"),

@@ -10,12 +10,8 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
+from ..errors import ConfigError  # noqa: F401  (defined in the leaf module; importable here)
 from .schema import ActuatorConfig
-
-
-class ConfigError(ValueError):
-    """A config or input file that cannot be used; the message is one line naming the
-    file, the key path and what is allowed."""
 
 
 # Bounds on what a config or experiment file may be: the packaged ones are under 3 KiB,

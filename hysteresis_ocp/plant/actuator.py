@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ..codegen import Accumulator, compile_function
-from ..config.loader import ConfigError
+from ..errors import CoilSolveError, ConfigError, ModelRangeError  # noqa: F401  (re-exported)
 from ..config.schema import ActuatorConfig
 from . import chain
 from .coil import CoilModel
@@ -43,14 +43,6 @@ def sensor_noise(nz, n: int, rng: np.random.Generator) -> np.ndarray:
     if nz.displacement_V_rms == 0 and nz.current_V_rms == 0:
         return np.zeros((2, n))
     return rng.standard_normal((2, n)) * np.array([[nz.displacement_V_rms], [nz.current_V_rms]])
-
-
-class ModelRangeError(ValueError):
-    """A run left the range in which the (reduced) model is valid."""
-
-
-class CoilSolveError(ValueError):
-    """The coil's implicit flux balance was not solved to COIL_RESIDUAL_LIMIT."""
 
 
 @dataclass
