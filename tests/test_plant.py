@@ -243,10 +243,10 @@ def test_coil_solve_does_not_cycle_where_the_slope_jumps(default_cfg):
     the bracket) cycled between two points on either side of the root and stopped
     2.7e4-1.1e5 A/m short after 30 iterations; the safeguarded iteration reaches it."""
     import casadi as ca
-    from hysteresis_ocp.plant.coil import CoilModel
+    from hysteresis_ocp.plant.coil import CoilModel, CoilParameters
 
     act = Actuator(variant(protocol={"magnetization": None}))
-    coil, h = CoilModel(act.cfg, act.hem), act.h
+    coil, h = CoilModel(CoilParameters.from_config(act.cfg), act.hem.kernel.eta), act.h
     cases = [  # flip amplitude A (A/m), width w (A/m), centre H0 (A/m), current (A), V
         (2e4, 1e3, 30e3, -1.0, -100.0), (2e4, 1e3, 35e3, 0.0, -60.0),
         (2e4, 1e3, 45e3, -1.0, 110.0), (6e4, 1e3, 30e3, 0.0, -100.0),

@@ -29,7 +29,7 @@ CHUNK samples, whatever the parameter values and the recordings' lengths.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import casadi as ca
 import numpy as np
@@ -40,9 +40,9 @@ from ..config.schema import ActuatorConfig
 from ..hem.kernel import kernel_update, relaxed_fraction
 from ..plant import chain
 from ..plant.actuator import COIL_RESIDUAL_LIMIT
-from ..plant.coil import CoilModel
+from ..plant.coil import CoilModel, CoilParameters
 from ..plant.material import build_hem, kernel_parameters
-from ..plant.structure import (foh_discretize, foh_step, magnetostrictive_force,
+from ..plant.structure import (ForceParameters, foh_discretize, foh_step, magnetostrictive_force,
                                static_state, structure_state_space)
 
 
@@ -59,26 +59,6 @@ class KernelConstants:
     thermal_scale: object
     thermal_average: bool
     mode: str
-
-
-@dataclass(frozen=True)
-class _Geometry:
-    area_m2: object
-
-
-@dataclass(frozen=True)
-class _Force:
-    a1_N_per_A_m: object
-    a2_N_m2_per_A2: object
-    M_ref_A_per_m: object
-
-
-@dataclass(frozen=True)
-class _ForceConfig:
-    """What ``magnetostrictive_force`` reads from a config, as symbols."""
-
-    geometry: _Geometry
-    force: _Force
 
 
 class Layout:
@@ -161,18 +141,16 @@ class FieldDrivenModel:
         m = fit_material(cfg)
         hem = build_hem(m)
         k = kernel_parameters(m)
-        coil = CoilModel(cfg, hem)
+        coil = CoilModel(CoilParameters.from_config(cfg), hem.kernel.eta)
         mech = structure_state_space(cfg).series(chain.sensor_state_space(cfg.rig))
         Phi, G0, G1 = foh_discretize(mech, self.h)
         z_static = static_state(mech)
-        f = cfg.force
         rev = k.mode == "reversible"
         kc = [k.eta, k.M_R, 1.0 if rev else k.a, 1.0 if rev else k.rate_prefactor,
               1.0 if rev else k.thermal_scale]
         Hc, HI = np.array(hem.Hc).ravel(), np.array(hem.HI).ravel()
         common = [Hc, HI, kc,
-                  [cfg.geometry.area_m2, f.a1_N_per_A_m, f.a2_N_m2_per_A2, f.M_ref_A_per_m],
-                  [coil.n, coil.H_bias, coil.R, coil.flux_gain],
+                  astuple(ForceParameters.from_config(cfg)), astuple(coil.params),
                   Phi.ravel(order="F"), G0.ravel(), G1.ravel(), z_static]
         common = np.concatenate([np.asarray(p, float).ravel() for p in common])
         x = self._settle(np.full(self.n, _START[cfg.initial_state]), coil.H_bias, HI, Hc, kc)
@@ -211,13 +189,11 @@ class FieldDrivenModel:
             xs, Ms = kmap(x.T, ca.repmat(H, 1, self.n), HI, Hc, ca.repmat(dt, 1, self.n), kc)
             return xs.T, ca.mtimes(Ms, w)
 
-        fc = c[L["force"]]
-        fcfg = _ForceConfig(_Geometry(fc[0]), _Force(fc[1], fc[2], fc[3]))
-        coil = CoilModel.__new__(CoilModel)      # the library's coil with symbolic numbers
-        cc = c[L["coil"]]
-        coil.n, coil.H_bias, coil.R, coil.flux_gain = cc[0], cc[1], cc[2], cc[3]
+        # the library's force law and coil with symbolic numbers
+        force = ForceParameters(*(c[L["force"]][j] for j in range(4)))
+        coil = CoilModel(CoilParameters(*(c[L["coil"]][j] for j in range(4))))
         Phi = ca.reshape(c[L["Phi"]], self.nz, self.nz)
-        return hem_update, (lambda M: magnetostrictive_force(M, fcfg)), coil, Phi
+        return hem_update, (lambda M: magnetostrictive_force(M, force)), coil, Phi
 
     def _newton_function(self) -> ca.Function:
         """(x, M, H_start, v_mean, H_guess, c) -> H: the end-of-substep field that zeroes

@@ -26,10 +26,10 @@ from ..codegen import Accumulator, compile_function
 from ..errors import CoilSolveError, ConfigError, ModelRangeError  # noqa: F401  (re-exported)
 from ..config.schema import ActuatorConfig
 from . import chain
-from .coil import CoilModel
+from .coil import CoilModel, CoilParameters
 from .material import build_hem
-from .structure import (foh_discretize, foh_step, magnetostrictive_force, static_state,
-                        structure_state_space)
+from .structure import (ForceParameters, foh_discretize, foh_step, magnetostrictive_force,
+                        static_state, structure_state_space)
 
 OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas", "coil_residual")
 # largest flux residual (A/m) the coil solve may leave: 1e-5 of the field's range, a
@@ -98,7 +98,8 @@ class Actuator:
         self.substeps = cfg.numerics.substeps
         self.h = self.dt / self.substeps          # plant integration step, s
         self.hem, self.x0 = self._hem_and_initial_fractions(cfg)
-        self.coil = CoilModel(cfg, self.hem)
+        self.coil = CoilModel(CoilParameters.from_config(cfg), self.hem.kernel.eta)
+        self.force = ForceParameters.from_config(cfg)
         self.structure = structure_state_space(cfg)
         self.sensor = chain.sensor_state_space(cfg.rig)
         self.mech = self.structure.series(self.sensor)
@@ -150,7 +151,7 @@ class Actuator:
         H = self.coil.H_bias
         x = self.x0
         M = float(self.hem.magnetization_function(x, H))
-        F = float(magnetostrictive_force(M, self.cfg))
+        F = float(magnetostrictive_force(M, self.force))
         z = static_state(self.mech) * F
         s = np.zeros(self.layout.size)
         L = self.layout
@@ -227,7 +228,7 @@ class Actuator:
         i, lam, M, z = s[L.i], s[L.lam], s[L.M], s[L.z]
         i_new = self.coil.current(H_new)
         lam_new = self.coil.flux_after(lam, i, v_mean, h, i_new)
-        F, F_new = magnetostrictive_force(M, self.cfg), magnetostrictive_force(M_new, self.cfg)
+        F, F_new = magnetostrictive_force(M, self.force), magnetostrictive_force(M_new, self.force)
         z_new = foh_step(ca.DM(self.Phi), ca.DM(self.G0), ca.DM(self.G1), z, F, F_new)
         return ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new)
 

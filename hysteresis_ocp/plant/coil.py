@@ -17,26 +17,49 @@ converges; no explicit scheme is involved.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import casadi as ca
 
 from ..config.schema import ActuatorConfig
-from ..hem import HEM
 
 MU0 = 4e-7 * math.pi  # H/m, the value the paper uses
 RESIDUAL_TOL = 1e-6   # A/m of flux-balance residual (fields are ~1e5 A/m): converged
 
 
-class CoilModel:
-    """Field, current and flux of the drive coil around a rod described by ``hem``."""
+@dataclass(frozen=True)
+class CoilParameters:
+    """The drive coil's numbers, floats or CasADi symbols (for the fit).
 
-    def __init__(self, cfg: ActuatorConfig, hem: HEM):
-        self.hem = hem
-        self.n = cfg.coil.turns_per_m
-        self.H_bias = cfg.coil.bias_field_A_per_m
-        self.R = cfg.coil.resistance_ohm
-        self.turns = self.n * cfg.geometry.length_m
-        self.flux_gain = self.turns * cfg.geometry.area_m2 * MU0   # Wb-turns per A/m
+    Parameters
+    ----------
+    turns_per_m : turns per metre of rod, n in H = n i + H_bias (18), 1/m.
+    bias_field_A_per_m : the permanent magnets' bias field, A/m.
+    resistance_ohm : the coil's resistance, ohm.
+    flux_gain : flux linkage per unit of H + M, N A mu0 (N = n l turns), Wb-turns per A/m.
+    """
+
+    turns_per_m: object
+    bias_field_A_per_m: object
+    resistance_ohm: object
+    flux_gain: object
+
+    @classmethod
+    def from_config(cls, cfg: ActuatorConfig) -> "CoilParameters":
+        c, g = cfg.coil, cfg.geometry
+        return cls(c.turns_per_m, c.bias_field_A_per_m, c.resistance_ohm,
+                   c.turns_per_m * g.length_m * g.area_m2 * MU0)
+
+
+class CoilModel:
+    """Field, current and flux of the drive coil (parameters ``p``) around a rod whose
+    HEM has the inverse reversible susceptibility ``eta`` (needed by the simulator's
+    coil solve and the reversible inductance only)."""
+
+    def __init__(self, p: CoilParameters, eta: float | None = None):
+        self.params, self.eta = p, eta
+        self.n, self.H_bias, self.R = p.turns_per_m, p.bias_field_A_per_m, p.resistance_ohm
+        self.flux_gain = p.flux_gain
 
     def field(self, i):
         return self.n * i + self.H_bias
@@ -50,7 +73,7 @@ class CoilModel:
     @property
     def reversible_inductance(self) -> float:
         """N^2 A mu0 (1 + chi)/l with chi = 1/eta: the coil inductance without switching, H."""
-        return self.flux_gain * self.n * (1 + 1 / self.hem.kernel.eta)
+        return self.flux_gain * self.n * (1 + 1 / self.eta)
 
     def flux_after(self, lam_k, i_k, v_mean, dt, i_new):
         """Flux linkage after a step of length dt by (17), d lambda/dt = V - R i, with the
@@ -90,7 +113,7 @@ class CoilModel:
         c_R = 0.5 * dt * self.R / (self.flux_gain * self.n)   # residual per A/m from R
         H_k = self.field(i_k)
         r_k = self.flux_residual(lam_k, i_k, v_mean, dt, H_k, M_k)
-        H = H_k - r_k / (1 + 1 / self.hem.kernel.eta + c_R)
+        H = H_k - r_k / (1 + 1 / self.eta + c_R)
         slope_min = 1 + c_R
 
         def evaluate(H, x_k, lam_k, i_k, v_mean):

@@ -44,10 +44,32 @@ class StateSpace:
         return StateSpace(A, B, np.hstack([np.zeros((other.C.shape[0], n1)), other.C]))
 
 
-def magnetostrictive_force(M, cfg: ActuatorConfig):
-    """F_m = A [a1 (M - M^r) + a2 (M - M^r)^2], N (eqs. 11, 14)."""
-    d = M - cfg.force.M_ref_A_per_m
-    return cfg.geometry.area_m2 * (cfg.force.a1_N_per_A_m * d + cfg.force.a2_N_m2_per_A2 * d * d)
+@dataclass(frozen=True)
+class ForceParameters:
+    """The magnetostrictive force law's numbers, floats or CasADi symbols (for the fit).
+
+    Parameters
+    ----------
+    area_m2 : the rod's cross-section, m^2.
+    a1_N_per_A_m, a2_N_m2_per_A2 : the coefficients of (11), N/(A m) and N m^2/A^2.
+    M_ref_A_per_m : the magnetization M^r the law is expanded about, A/m.
+    """
+
+    area_m2: object
+    a1_N_per_A_m: object
+    a2_N_m2_per_A2: object
+    M_ref_A_per_m: object
+
+    @classmethod
+    def from_config(cls, cfg: ActuatorConfig) -> "ForceParameters":
+        f = cfg.force
+        return cls(cfg.geometry.area_m2, f.a1_N_per_A_m, f.a2_N_m2_per_A2, f.M_ref_A_per_m)
+
+
+def magnetostrictive_force(M, p: ForceParameters):
+    """F_m = A [a1 (M - M^r) + a2 (M - M^r)^2], N (eqs. 11, 14), for M in A/m."""
+    d = M - p.M_ref_A_per_m
+    return p.area_m2 * (p.a1_N_per_A_m * d + p.a2_N_m2_per_A2 * d * d)
 
 
 def lumped_state_space(p: Lumped) -> StateSpace:
