@@ -3,28 +3,12 @@ that writes what it promises."""
 import csv
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from conftest import CONFIGS
-
-HOCP = [sys.executable, "-m", "hysteresis_ocp.cli.main"]
-
-
-def hocp(*args, cwd=None):
-    return subprocess.run([*HOCP, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
-
-
-def assert_clean_error(proc, *fragments):
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    for f in fragments:
-        assert f in lines[0], lines[0]
-
+from helpers import assert_clean_error, hocp
 
 def test_help_explains_every_option():
     out = hocp("simulate", "--help").stdout

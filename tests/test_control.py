@@ -17,7 +17,7 @@ from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.chain import quantize
 from hysteresis_ocp.plant.coil import MU0
-from test_cli import assert_clean_error, hocp
+from helpers import assert_clean_error, hocp
 
 PAPER = PIGains.from_ppm(2e-2, 30.0, 0.1)
 DT = 1e-4

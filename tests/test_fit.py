@@ -19,7 +19,7 @@ from hysteresis_ocp.fit.estimate import statistics
 from hysteresis_ocp.fit.report import report_text
 from hysteresis_ocp.plant import Actuator
 from hysteresis_ocp.plant.protocol import run_drive
-from test_cli import assert_clean_error, hocp
+from helpers import assert_clean_error, hocp
 
 QUICK = {"material": {"grid": {"n_coercive": 4, "n_interaction": 8}}}
 SMOOTH = ["force.a1_N_per_A_m", "material.coercive.median_A_per_m",

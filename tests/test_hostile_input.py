@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from conftest import CONFIGS, config_data
-from test_cli import assert_clean_error, hocp
+from helpers import assert_clean_error, hocp
 from hysteresis_ocp import io
 from hysteresis_ocp.cli import main as cli_main
 from hysteresis_ocp.config import ConfigError, load_config, validate_config

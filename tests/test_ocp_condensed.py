@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 from conftest import variant
+from helpers import SMALL
 from hysteresis_ocp.ocp import Condensed, MultipleShooting, transcribe, tracking_problem
 from hysteresis_ocp.plant import Actuator
 
-SMALL = {"material": {"grid": {"n_coercive": 2, "n_interaction": 8}},
-         "protocol": {"magnetization": None}}
 # an input weight that makes the minimizer unique well beyond IPOPT's tolerance
 UNIQUE = {"weights": {"R_per_V2_s": 1e-3}, "ipopt": {"tol": 1e-10}}
 

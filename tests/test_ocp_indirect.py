@@ -11,7 +11,7 @@ from hysteresis_ocp.errors import InputError
 from hysteresis_ocp.metrics import rms_difference_of_range
 from hysteresis_ocp.ocp import Indirect, MultipleShooting, tracking_problem
 from hysteresis_ocp.plant import Actuator
-from test_cli import assert_clean_error, hocp
+from helpers import assert_clean_error, hocp
 
 # bounds inactive, R small but positive (a unique optimum), tight IPOPT tolerance
 AGREE = {"material": {"grid": {"n_coercive": 2, "n_interaction": 8}},

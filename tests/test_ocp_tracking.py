@@ -8,25 +8,7 @@ import pytest
 from conftest import CONFIGS, variant
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.plant import Actuator
-from test_cli import hocp
-
-SMALL = {"material": {"grid": {"n_coercive": 2, "n_interaction": 8}},
-         "protocol": {"magnetization": None}}
-
-
-def cost_by_simulation(problem, act, u):
-    """The discretized cost (27), evaluated independently of the NLP: simulate the design
-    model with u and sum the terms."""
-    sim = act.simulate(u, s0=problem.prepared.state, keep_states=True)
-    y = (problem.C_out @ sim.states[act.layout.z]).ravel() - problem.y_offset
-    e = np.where(problem.tracked, y - np.nan_to_num(problem.reference_full), 0.0)[1:]
-    i = sim.states[act.layout.i]
-    J = 0.5 * problem.dt * (problem.Q * np.sum(e**2) + problem.R * np.sum(u**2)
-                            + problem.Rd * np.sum(np.diff(u)**2)) + 0.5 * problem.P * e[-1]**2
-    feasible = (np.max(np.abs(i)) <= problem.current_peak
-                and np.mean(i[1:]**2) <= problem.current_rms**2)
-    return J, feasible
-
+from helpers import SMALL, cost_by_simulation, hocp
 
 @pytest.fixture(scope="module")
 def default_1khz():

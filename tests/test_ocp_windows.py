@@ -11,8 +11,7 @@ from hysteresis_ocp.config.loader import ConfigError
 from hysteresis_ocp.ocp import MultipleShooting, tracking_problem
 from hysteresis_ocp.ocp.windows import solve_in_windows, solve_tracking, window_bounds
 from hysteresis_ocp.plant import Actuator
-from test_cli import assert_clean_error, hocp
-from test_ocp_tracking import SMALL, cost_by_simulation
+from helpers import SMALL, assert_clean_error, cost_by_simulation, hocp
 
 
 @pytest.mark.parametrize("N, samples, overlap", [(45, 15, 10), (45, 20, 0), (30, 40, 10),

@@ -8,7 +8,7 @@ import pytest
 
 from conftest import CONFIGS
 from hysteresis_ocp import io
-from test_cli import assert_clean_error, hocp
+from helpers import assert_clean_error, hocp
 
 TINY = {"material": "{grid: {n_coercive: 2, n_interaction: 8}}",
         "protocol": "{magnetization: null}", "numerics": "{substeps: 1}"}

@@ -240,7 +240,7 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
             ("current", r.i, "A")],
             f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
         if not figures.close():
-            print(f"hocp solve: solve.png could not be drawn; the data files are written",
+            print("hocp solve: solve.png could not be drawn; the data files are written",
                   file=sys.stderr)
     if not r.success:
         at = problem.bounds_reached(r.u, r.i)

@@ -201,7 +201,7 @@ class Condensed(MultipleShooting):
         return self._cb_g(w), self._cb_jac(w)
 
     def _coupling_values(self, w):
-        idx, n = self._index, self.n_hem
+        idx = self._index
         runs = self._runs(w)
         M = np.concatenate([r.M for r in runs])
         ends = [r.x[:, -1] for r in runs[:-1]]

@@ -188,7 +188,7 @@ class MultipleShooting:
     @cached_property
     def w0(self) -> np.ndarray:
         """The initial guess as IPOPT's scaled variables."""
-        g, act = self._guess, self.act
+        g = self._guess
         stages = np.vstack([g["u"][None, :], g["H"] / FIELD_SCALE,
                             g["M"] / self.s_scale[self.lay.M],
                             self._shooting(g["S"]) / self.s_scale[:, None]]).ravel("F")
