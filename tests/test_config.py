@@ -36,14 +36,29 @@ def test_rod_modes_beyond_the_mesh_are_refused():
 
 
 def test_unknown_key_is_named():
-    assert bad(coil={"resistence_ohm": 3.7}) == "c.yaml: coil.resistence_ohm: unknown key"
+    assert bad(coil={"resistence_ohm": 3.7}) == ("c.yaml: coil.resistence_ohm: unknown key "
+                                                 "(did you mean resistance_ohm?)")
+    assert bad(coil={"colour": 3.7}) == "c.yaml: coil.colour: unknown key"     # nothing near
 
 
-def test_a_misspelt_key_is_named_before_the_key_it_misses():
+def test_a_misspelt_key_is_named_with_the_key_it_misses_once():
     data = config_data()
     data["coil"]["resistence_ohm"] = data["coil"].pop("resistance_ohm")
-    with pytest.raises(ConfigError, match=r"^c\.yaml: coil\.resistence_ohm: unknown key \(\+1 more\)$"):
+    with pytest.raises(ConfigError, match=r"^c\.yaml: coil\.resistence_ohm: unknown key "
+                                          r"\(did you mean resistance_ohm\?\)$"):
         validate_config(data, "c.yaml")
+
+
+def test_every_problem_is_listed_on_one_line():
+    data = config_data()
+    data["coil"]["resistance_ohm"] = -1.0
+    data["rig"]["dac"]["bits"] = 0
+    data["ocp"] = {"hesian": "exact"}
+    with pytest.raises(ConfigError) as e:
+        validate_config(data, "c.yaml")
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("c.yaml: ocp.hesian: unknown key (did you mean hessian?)")
+    assert "coil.resistance_ohm: " in msg and "rig.dac.bits: " in msg and msg.count(";") == 2
 
 
 def test_missing_key_is_named():

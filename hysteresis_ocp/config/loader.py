@@ -196,31 +196,60 @@ def _unquoted(problem: str) -> str:
     return _QUOTED.sub(keep, problem)
 
 
-def format_validation_error(source: str, err: ValidationError) -> str:
-    """The first error of a pydantic validation as one line: file: key.path: what is wrong.
-    An unknown key comes first: a misspelt key is also a missing one, and the misspelling
-    is the cause."""
-    errors = err.errors()
-    e = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    loc = ".".join(_key_part(p) for p in e["loc"] if not _is_union_tag(p))
-    kind, msg = e["type"], e["msg"]
-    if kind == "extra_forbidden":
-        msg = "unknown key"
-    elif kind == "missing":
-        msg = "missing key"
-    elif "input" in e and kind not in ("model_type", "union_tag_invalid"):
-        if kind in _BOUNDS:             # pydantic writes 1e-9 as 0.000000001
-            words, key = _BOUNDS[kind]
-            bound = e["ctx"][key]
-            msg = f"Input should be {words} {bound:g}" if isinstance(bound, float) else msg
-        msg = f"{msg} (got {snippet(e['input'])})"
-    if e.get("ctx", {}).get("error"):
-        msg = str(e["ctx"]["error"])
-    n = err.error_count()
-    more = f" (+{n - 1} more)" if n > 1 else ""
-    if not loc and e.get("ctx", {}).get("error"):     # a whole-config check names its keys
-        return f"{source}: {msg}{more}"
-    return f"{source}: {loc or '<top>'}: {msg}{more}"
+def format_validation_error(source: str, err: ValidationError, model=None) -> str:
+    """Every problem of a pydantic validation on one line: file: key.path: what is wrong;
+    key.path: ... (unknown keys first, with the closest known key of ``model``'s section
+    when one is near; a missing key that a misspelt one stands for is not listed again)."""
+    errors = sorted(err.errors(), key=lambda x: x["type"] != "extra_forbidden")
+    parts, suggested = [], set()
+    for e in errors:
+        path = [p for p in e["loc"] if not _is_union_tag(p)]
+        loc = ".".join(_key_part(p) for p in path)
+        kind, msg = e["type"], e["msg"]
+        if kind == "extra_forbidden":
+            msg = "unknown key"
+            near = _closest_key(model, path)
+            if near:
+                msg += f" (did you mean {near}?)"
+                suggested.add(tuple(path[:-1]) + (near,))
+        elif kind == "missing":
+            if tuple(path) in suggested:
+                continue
+            msg = "missing key"
+        elif "input" in e and kind not in ("model_type", "union_tag_invalid"):
+            if kind in _BOUNDS:             # pydantic writes 1e-9 as 0.000000001
+                words, key = _BOUNDS[kind]
+                bound = e["ctx"][key]
+                msg = f"Input should be {words} {bound:g}" if isinstance(bound, float) else msg
+            msg = f"{msg} (got {snippet(e['input'])})"
+        if e.get("ctx", {}).get("error"):
+            msg = str(e["ctx"]["error"])
+        # a whole-config check names its keys itself
+        parts.append(msg if not loc and e.get("ctx", {}).get("error") else f"{loc or '<top>'}: {msg}")
+    return f"{source}: " + "; ".join(dict.fromkeys(parts))
+
+
+def _closest_key(model, path) -> str | None:
+    """The known key of ``model``'s section at ``path[:-1]`` closest to ``path[-1]``."""
+    import difflib
+    import typing
+
+    from pydantic import BaseModel
+
+    def models_in(annotation):
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            return [annotation]
+        return [m for a in typing.get_args(annotation) for m in models_in(a)]
+
+    sections = [model] if model is not None else []
+    for part in path[:-1]:
+        sections = [m for s in sections if isinstance(part, str) and part in s.model_fields
+                    for m in models_in(s.model_fields[part].annotation)]
+    names = {n for s in sections for n in s.model_fields}
+    if not isinstance(path[-1], str) or not names:
+        return None
+    near = difflib.get_close_matches(path[-1], sorted(names), n=1, cutoff=0.6)
+    return near[0] if near else None
 
 
 _BOUNDS = {"greater_than": ("greater than", "gt"),
@@ -248,7 +277,7 @@ def validate_config(data: Any, source: str = "<config>") -> ActuatorConfig:
     try:
         return ActuatorConfig.model_validate(data)
     except ValidationError as err:
-        raise ConfigError(format_validation_error(source, err)) from None
+        raise ConfigError(format_validation_error(source, err, ActuatorConfig)) from None
 
 
 def load_config(path: str | Path | None) -> ActuatorConfig:

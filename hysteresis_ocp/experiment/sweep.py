@@ -190,7 +190,7 @@ class Experiment:
         try:
             spec = ExperimentSpec.model_validate(data)
         except ValidationError as err:
-            raise ConfigError(format_validation_error(str(path), err)) from None
+            raise ConfigError(format_validation_error(str(path), err, ExperimentSpec)) from None
         return cls.from_spec(spec, path, max_cases)
 
     @classmethod
