@@ -431,3 +431,28 @@ def test_the_protocol_read_from_the_cache_gives_the_same_runs(tmp_path, monkeypa
     assert not np.array_equal(ClosedLoop(Actuator(other)).prepared().magnetization["y_meas"],
                               computed.magnetization["y_meas"])   # another seed: its own entry
     assert len(list((tmp_path / "protocol").glob("prepared-*.npz"))) == 2
+
+def test_a_registered_controller_is_found_by_name_everywhere():
+    """A controller added through the registry alone: the loop runs it, experiment files
+    accept it and the tables label it; an unknown name lists the known ones."""
+    from hysteresis_ocp.control import CONTROLLERS, Controller, controller, register
+    from hysteresis_ocp.errors import InputError
+    from hysteresis_ocp.experiment.sweep import ExperimentSpec
+
+    toy = register(Controller("feedforward_pi", "u* plus PI about r", feedforward=True,
+                              feedback=True))
+    try:
+        assert controller("feedforward-pi") is toy and CONTROLLERS["feedforward_pi"] is toy
+        assert toy.feedback_about(nominal_given=False) == "reference"
+        spec = ExperimentSpec.model_validate({
+            "name": "t", "design": "oty77.yaml", "plant": "oty77.yaml",
+            "controllers": ["pi", "feedforward_pi"], "cases": [{"frequency_Hz": 100}]})
+        assert spec.controllers == ["pi", "feedforward_pi"]
+        with pytest.raises(InputError, match="must be one of pi, open_loop, hybrid, feedforward_pi"):
+            controller("lqr")
+    finally:
+        del CONTROLLERS["feedforward_pi"]
+    with pytest.raises(Exception, match="not a controller"):
+        ExperimentSpec.model_validate({"name": "t", "design": "a", "plant": "b",
+                                       "controllers": ["feedforward_pi"],
+                                       "cases": [{"frequency_Hz": 100}]})

@@ -11,7 +11,8 @@ import numpy as np
 
 from ..config import load_config
 from ..config.loader import packaged_config_dir, resolve_config_path
-from ..control import ClosedLoop, PIGains
+from ..control import CONTROLLERS, ClosedLoop, PIGains
+from ..control import controller as find_controller
 from ..control import design as D
 from ..control.pi import pi_frequency_response
 from ..errors import InputError, check_amplitude, check_frequency, sample_count
@@ -192,7 +193,8 @@ def add_track_parser(sub) -> None:
     p.add_argument("--periods", type=float, default=None,
                    help="horizon in reference periods (default: the design config's "
                         "ocp.reference, 4.25; with --feedforward its length)")
-    p.add_argument("--controller", choices=("pi", "open-loop", "hybrid", "open_loop"), default="pi",
+    names = [n.replace("_", "-") for n in CONTROLLERS]
+    p.add_argument("--controller", choices=sorted(set(names) | set(CONTROLLERS)), default="pi",
                    help="pi: feedback (26) alone; open-loop: the --feedforward voltage alone; "
                         "hybrid: feedforward plus PI perturbation feedback (33)-(34) "
                         "(open_loop, as experiment files spell it, works too)")
@@ -251,10 +253,12 @@ def run_track(args) -> int:
     dt = 1.0 / plant.rig.sample_rate_Hz
     check_frequency(args.freq, plant.rig.sample_rate_Hz)
     check_amplitude(amp_um, 1e-6, plant.geometry.length_m, "--amplitude", "um")
-    controller = args.controller.replace("-", "_")
-    if controller == "pi" and args.feedforward is not None:
-        raise InputError("--feedforward: not used by --controller pi (use hybrid or open-loop)")
-    if controller != "pi" and args.feedforward is None:
+    law = find_controller(args.controller, "--controller")
+    controller = law.name
+    if not law.feedforward and args.feedforward is not None:
+        raise InputError(f"--feedforward: not used by --controller {args.controller} "
+                         "(use hybrid or open-loop)")
+    if law.feedforward and args.feedforward is None:
         raise InputError(f"--controller {args.controller}: needs --feedforward CSV")
     gains = _gains(args, design)
     u_ff = y_nominal = None
@@ -281,7 +285,7 @@ def run_track(args) -> int:
                 raise InputError(f"--feedforward {ff}: solved for another reference "
                                  f"(its r_m differs from the --freq {args.freq:g} Hz, --amplitude "
                                  f"{amp_um:g} um sine by up to {gap * 1e6:.3g} um)")
-        if controller == "hybrid":
+        if law.feedforward and law.feedback:
             y_nominal = _nominal_of(table, ff, r, n, n_lead)
     else:
         periods = ref.periods if args.periods is None else args.periods
@@ -298,8 +302,7 @@ def run_track(args) -> int:
     summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
                "frequency_Hz": args.freq, "amplitude_m": amp_um * 1e-6,
                "samples": int(r.size - 1), "lead_in_samples": lead,
-               "feedback_about": {"pi": "reference", "open_loop": None}.get(
-                   controller, "reference" if y_nominal is None else "y_meas_nominal_m"),
+               "feedback_about": law.feedback_about(y_nominal is not None),
                "gains": gains.as_dict(design.geometry.length_m),
                "percent_rms_error_measured": res.percent_rms_error(True, start=lead),
                "percent_rms_error_true": res.percent_rms_error(False, start=lead),

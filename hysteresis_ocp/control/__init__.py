@@ -6,7 +6,9 @@ and hybrid (33)-(34) control on the plant's own step, and the PI design (Figures
     loop.run(r).percent_rms_error()                       # PI with the paper's gains
     loop.run(r, u_star).percent_rms_error()               # hybrid: u* plus PI perturbation
 """
-from .closed_loop import CONTROLLERS, ClosedLoop, ClosedLoopResult
+from .closed_loop import ClosedLoop, ClosedLoopResult
+from .controllers import CONTROLLERS, Controller, controller, register
 from .pi import PIGains
 
-__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "PIGains"]
+__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "Controller", "PIGains",
+           "controller", "register"]

@@ -36,9 +36,9 @@ from ..errors import InputError
 from ..metrics import percent_rms_error
 from ..plant.actuator import OUTPUTS, Actuator
 from ..plant.protocol import PreparedRig, prepare
-from .pi import ZERO, PIGains, pi_update
+from .controllers import controller as find_controller
+from .pi import PIGains, pi_update
 
-CONTROLLERS = ("pi", "open_loop", "hybrid")
 
 
 @dataclass
@@ -132,16 +132,15 @@ class ClosedLoop:
         n = r.size - 1
         if n < 1:
             raise InputError(f"reference: needs at least 2 samples, got {r.size}")
-        if controller is None:
-            controller = "pi" if u_ff is None else "hybrid"
-        if controller not in CONTROLLERS:
-            raise InputError(f"controller {controller!r}: must be one of {', '.join(CONTROLLERS)}")
-        if controller == "pi" and u_ff is not None:
-            raise InputError("controller 'pi': takes no feedforward (use 'hybrid')")
-        if controller != "pi" and u_ff is None:
+        law = find_controller(controller or ("pi" if u_ff is None else "hybrid"))
+        controller = law.name
+        if not law.feedforward and u_ff is not None:
+            raise InputError(f"controller {controller!r}: takes no feedforward (use 'hybrid')")
+        if law.feedforward and u_ff is None:
             raise InputError(f"controller {controller!r}: needs a feedforward u_ff")
-        if controller == "pi" and y_nominal is not None:
-            raise InputError("controller 'pi': feeds back about the reference, takes no y_nominal")
+        if not law.feedforward and y_nominal is not None:
+            raise InputError(f"controller {controller!r}: feeds back about the reference, "
+                             "takes no y_nominal")
         uff = np.zeros(n) if u_ff is None else np.asarray(u_ff, float).ravel()
         if uff.size != n:
             raise InputError(f"u_ff: {uff.size} samples for a reference of {r.size} "
@@ -155,10 +154,7 @@ class ClosedLoop:
                 raise InputError(f"{name}: not finite at sample {int(np.argmin(np.isfinite(a)))} "
                                  "(OCPResult.reference is NaN over the lead-in: pass the "
                                  "reference from t = 0 with the lead-in's own samples before it)")
-        if gains is None:
-            gains = PIGains.from_config(self.act.cfg)
-        if controller == "open_loop":
-            gains = ZERO
+        gains = law.gains(PIGains.from_config(self.act.cfg) if gains is None else gains)
         prep = self.prepared() if prepared is None else prepared
         noise = self.act.noise(n) if noise is None else np.asarray(noise, float)
         y_meas0 = self._measured_at_start(prep)

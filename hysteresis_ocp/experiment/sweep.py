@@ -35,7 +35,9 @@ from ..config.loader import (ConfigError, at_key_path, deep_merge, format_valida
                              override_config, read_config_data, read_yaml, resolve_config_path,
                              validate_config)
 from ..config.schema import ActuatorConfig
-from ..control.closed_loop import CONTROLLERS, ClosedLoop
+from ..control.closed_loop import ClosedLoop
+from ..control.controllers import CONTROLLERS
+from ..control.controllers import controller as find_controller
 from ..control.pi import PIGains
 from ..errors import InputError, check_amplitude, check_frequency, sample_count
 from ..fit import Parameters
@@ -110,7 +112,8 @@ class ExperimentSpec(_Spec):
     plant: str = Field(description="plant (rig) config, likewise")
     design_overrides: dict = Field(default_factory=dict)
     plant_overrides: dict = Field(default_factory=dict)
-    controllers: list[Literal["pi", "open_loop", "hybrid"]] = Field(min_length=1)
+    controllers: list[str] = Field(min_length=1, description="controllers by name "
+                                   "(control.controllers: pi, open_loop, hybrid, ...)")
     reference: ReferenceSpec = ReferenceSpec()
     cases: list[Case] = Field(min_length=1)
     sweep: dict[str, list] = Field(default_factory=dict, description="config key path "
@@ -143,6 +146,9 @@ class ExperimentSpec(_Spec):
     def _unique(cls, v):
         if len(set(v)) != len(v):
             raise ValueError("each controller once")
+        for k in v:
+            if k not in CONTROLLERS:
+                raise ValueError(f"{k!r}: not a controller (allowed: {', '.join(CONTROLLERS)})")
         return v
 
     @field_validator("sweep")
@@ -481,18 +487,19 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         # nominal trajectory: the reference only where the design tracks the measurement)
         ref = np.concatenate([np.zeros(lead), r])
         for ctl in spec.controllers:
-            if ctl != "pi" and u_star is None:
+            law = find_controller(ctl)
+            if law.feedforward and u_star is None:
                 record["runs"][ctl] = {"status": "failed",
                                        "reason": "no optimal open-loop input: " + record["ocp"]["reason"]}
                 continue
-            ff = {} if ctl == "pi" else {"u_ff": u_star, "y_nominal": solved["y_meas_nominal"]}
+            ff = {"u_ff": u_star, "y_nominal": solved["y_meas_nominal"]} if law.feedforward else {}
             res = loop.run(ref, gains=gains, controller=ctl, noise=noise, **ff)
             t = res.t - lead * loop.dt
             io.write_csv(out / f"{ctl}.csv", {
                 "t_s": t, "r_m": np.where(t >= -1e-12, ref, np.nan), "y_meas_m": res["y_meas"],
                 "y_m": res["y"], "u_V": res["u"], "u_ff_V": res["u_ff"], "V_dac_V": res["V_dac"],
                 "i_A": res["i"], "H_A_per_m": res["H"],
-                **({} if ctl == "pi" else {"y_meas_nominal_m": res["y_meas_nominal"]})})
+                **({"y_meas_nominal_m": res["y_meas_nominal"]} if law.feedforward else {})})
             record["runs"][ctl] = {
                 "status": "done",
                 "percent_rms_error": res.percent_rms_error(spec.error_on == "measurement", lead),

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import io
+from ..control.controllers import CONTROLLERS
 from . import plots
 
-LABELS = {"pi": "PI", "open_loop": "open-loop optimal", "hybrid": "optimal + PI perturbation"}
 
 
 def _number(v) -> float:
@@ -27,7 +27,7 @@ def rows(records: list[dict], spec) -> list[dict]:
             run = rec.get("runs", {}).get(ctl, {"status": "failed", "reason": rec.get("reason", "")})
             paper = spec.paper.get(ctl, {}).get(float(rec["frequency_Hz"]))
             extra = {}
-            if spec.calibration is not None and ctl != "pi":
+            if spec.calibration is not None and CONTROLLERS[ctl].feedforward:
                 extra["uncalibrated_percent_rms_error"] = _number(
                     rec.get("calibration", {}).get("uncalibrated", {}).get(ctl))
             out.append({
@@ -53,7 +53,7 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
              "", "Each controller's error on the measured displacement (what the rig's sensor "
              "reports) and on the true one (the rod's):", ""]
     head = "| run | " + " | ".join(
-        f"{LABELS[c]}: measured | true" + (" | paper" if spec.paper.get(c) else "")
+        f"{CONTROLLERS[c].label}: measured | true" + (" | paper" if spec.paper.get(c) else "")
         for c in spec.controllers) + " |"
     ncol = sum(3 if spec.paper.get(c) else 2 for c in spec.controllers)
     lines += [head, "|---|" + "---|" * ncol]
@@ -105,7 +105,7 @@ def _calibration_lines(records: list[dict], spec) -> list[str]:
              + ", ".join(f"`{n}`" for n in names) + f" {how}, then the input solved again "
              "(docs/experiments.md). Errors in percent, uncalibrated -> calibrated:", "",
              "| run | " + " | ".join(f"{n.split('.')[-1]} (95 % interval)" for n in names)
-             + " | " + " | ".join(LABELS[c] for c in ctls)
+             + " | " + " | ".join(CONTROLLERS[c].label for c in ctls)
              + " | fit s | uncalibrated solve: iterations, s |",
              "|---|" + "---|" * (len(names) + len(ctls) + 2)]
     for rid, cal in cals:
@@ -201,17 +201,17 @@ def figures(folder: Path, runs: Path, records: list[dict], spec) -> list[str]:
     written = []
     plots.tracking_grid(folder / "figure9_tracking.png", [
         (r["id"], traces[r["id"]], y_col) for r in done],
-        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: tracking and error")
+        {c: CONTROLLERS[c].label for c in spec.controllers}, f"{spec.name}: tracking and error")
     written.append("figure9_tracking.png")
     top = sorted(done, key=lambda r: r["frequency_Hz"])
     last = top[-1]
     plots.tracking_grid(folder / "figure10_zoom.png", [
         (f"{last['id']}, last two periods", traces[last["id"]], y_col)],
-        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: zoom",
+        {c: CONTROLLERS[c].label for c in spec.controllers}, f"{spec.name}: zoom",
         window=2 / last["frequency_Hz"])
     written.append("figure10_zoom.png")
     plots.currents(folder / "figure11_currents.png", [
         (r["id"], traces[r["id"]]) for r in top[-2:]],
-        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: current inputs")
+        {c: CONTROLLERS[c].label for c in spec.controllers}, f"{spec.name}: current inputs")
     written.append("figure11_currents.png")
     return written

@@ -1,0 +1,72 @@
+"""The controllers that run on the rig, as objects found by name.
+
+A controller says what the loop of :class:`~hysteresis_ocp.control.closed_loop.ClosedLoop`
+plays and closes: whether it plays an optimal feedforward u* (so it needs a solve), and
+whether it closes the PI feedback, and about what. The CLI (``hocp track --controller``),
+experiment files (``controllers:``) and the sweep find them here by name; a new one is a
+module that calls :func:`register`.
+
+==============  =========================================================================
+``pi``          the discrete PI law (26) on reference minus measurement
+``open_loop``   the optimal input u* alone
+``hybrid``      u* plus the PI perturbation (33)-(34) about the nominal predicted measurement
+==============  =========================================================================
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import InputError
+from .pi import ZERO, PIGains
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A control law of the loop u_k = u*_k + K_P e_k + I_k (closed_loop's one step).
+
+    Parameters
+    ----------
+    name : the name it is found by (CLI, YAML); a CLI may write it with "-" for "_".
+    label : how tables and figures name it.
+    feedforward : plays an optimal open-loop input u*; then it needs a solve.
+    feedback : closes the PI loop; without it the gains are zero.
+    """
+
+    name: str
+    label: str
+    feedforward: bool
+    feedback: bool
+
+    def gains(self, gains: PIGains) -> PIGains:
+        """The gains the loop runs with: ``gains``, or none without feedback."""
+        return gains if self.feedback else ZERO
+
+    def feedback_about(self, nominal_given: bool) -> str | None:
+        """What the feedback subtracts the measurement from: the reference, the nominal
+        predicted measurement (``y_meas_nominal_m``, when given), or None (no feedback)."""
+        if not self.feedback:
+            return None
+        return "y_meas_nominal_m" if self.feedforward and nominal_given else "reference"
+
+
+CONTROLLERS: dict[str, Controller] = {}
+
+
+def register(controller: Controller) -> Controller:
+    """Make ``controller`` available by its name."""
+    CONTROLLERS[controller.name] = controller
+    return controller
+
+
+def controller(name: str, argument: str = "controller") -> Controller:
+    """The controller called ``name`` ("-" read as "_"); an InputError names the known
+    ones."""
+    key = str(name).replace("-", "_")
+    if key not in CONTROLLERS:
+        raise InputError(f"{argument} {name!r}: must be one of {', '.join(CONTROLLERS)}")
+    return CONTROLLERS[key]
+
+
+PI = register(Controller("pi", "PI", feedforward=False, feedback=True))
+OPEN_LOOP = register(Controller("open_loop", "open-loop optimal", feedforward=True, feedback=False))
+HYBRID = register(Controller("hybrid", "optimal + PI perturbation", feedforward=True, feedback=True))
