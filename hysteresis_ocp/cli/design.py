@@ -102,17 +102,26 @@ def run_design(args) -> int:
     check_positive(args.reference_rms, "--reference-rms")
     folder = io.ResultFolder(args.out or "results/pi-design", args.force)
 
+    from tqdm import tqdm
+    # the stages: operating point and linearizations, the open-loop swept sine, one
+    # closed-loop swept sine per gain set (each a simulation of the rig)
+    bar = tqdm(total=2 + len(gains) + 1, desc="pi-design", unit="stage", leave=False,
+               disable=True if args.quiet else None)
     act = Actuator(plant)
     dt, L_rod = act.dt, design.geometry.length_m
     f = D.frequency_grid(dt)
+    bar.set_postfix_str("linearization at the operating point")
     lin = D.linearize(plant, D.operating_point(act))
     P = lin.frequency_response(f)
     P_design = D.linearize(design).frequency_response(f)
     ti = gains["paper"].integral_time_s
     gains["designed"] = D.design_pi(f, P, dt, args.gain_margin, ti)
+    bar.update()
 
     loop = ClosedLoop(act)
+    bar.set_postfix_str("open-loop swept sine")
     fs, Ps = D.swept_sine_open_loop(loop, D.Multisine(rms=args.excitation))
+    bar.update()
     f_res = _resonance(f, P)
     report = {"design_config": design.name, "plant": plant.name,
               "gain_rule": f"K_P/K_I = {ti:g} s, K_P for gain margin {args.gain_margin:g}",
@@ -125,7 +134,9 @@ def run_design(args) -> int:
     for name, g in gains.items():
         Lf = pi_frequency_response(f, g, dt) * P
         Ls = pi_frequency_response(fs, g, dt) * Ps
+        bar.set_postfix_str(f"closed-loop swept sine, {name} gains")
         fT, Ts = D.swept_sine_closed_loop(loop, g, D.Multisine(rms=args.reference_rms * 1e-6))
+        bar.update()
         peak = np.argmin(np.abs(f - f_res)) if np.isfinite(f_res) else None
         report[name] = {
             "gains": g.as_dict(L_rod),
@@ -140,10 +151,11 @@ def run_design(args) -> int:
                        f"D_{name}_abs_V_per_m": np.abs(pi_frequency_response(f, g, dt))})
         swept.update({f"T_{name}_abs": np.abs(Ts), f"T_{name}_phase_deg": np.degrees(np.angle(Ts))})
         loops[name] = (Lf, Ls, Ts)
+    bar.close()
     with folder as out:
         io.write_json(out / "design.json", report)
-        io.write_csv(out / "frequency_response.csv", curves)
-        io.write_csv(out / "swept_sine.csv", swept)
+        io.write_table(out, "frequency_response", curves, {"Ts_s": dt})
+        io.write_table(out, "swept_sine", swept, {"Ts_s": dt})
         title = f"{plant.name} (design model {design.name})"
         plots.plant_response(out / "fig6_plant.png", f, P, P_design, fs, Ps, title)
         plots.loop_response(out / "fig7_loop.png", f, fs, dt, gains, loops, L_rod, title)
@@ -154,7 +166,7 @@ def run_design(args) -> int:
             print(f"{name}: K_P {gains[name].K_P_V_per_ppm(L_rod):.4g} V/ppm, phase margin "
                   f"{m['phase_margin_deg']:.1f} deg, gain margin {m['gain_margin']:.2f}, "
                   f"bandwidth {m['bandwidth_Hz']:.0f} Hz (paper: 45 deg, 2, 1140 Hz)")
-        print(f"wrote {folder.path}/: design.json, frequency_response.csv, swept_sine.csv, "
+        print(f"wrote {folder.path}/: design.json, frequency_response.csv/.mat, swept_sine.csv/.mat, "
               "fig6_plant.png, fig7_loop.png, fig8_closed_loop.png")
     return 0
 

@@ -93,12 +93,22 @@ def run(args) -> int:
     problem = Problem(cfg, names, recordings, skip_s=args.skip_s,
                       use_voltage=not args.no_voltage)
 
+    from tqdm import tqdm
+    bar = tqdm(total=2 * args.max_evaluations, desc="fit", unit="eval", leave=False,
+               disable=True if args.quiet else None)
+
     def progress(stage, sol):
         if not args.quiet:
-            print(f"  {stage}: {sol.nfev} evaluations, cost {sol.cost:.6g} ({sol.message})",
-                  flush=True)
+            bar.write(f"  {stage}: {sol.nfev} evaluations, cost {sol.cost:.6g} ({sol.message})")
 
-    result = fit(problem, args.max_evaluations, progress)
+    def evaluated(stage, cost):
+        bar.set_postfix_str(f"{stage}, cost {cost:.4g}", refresh=False)
+        bar.update()
+
+    try:
+        result = fit(problem, args.max_evaluations, progress, evaluated)
+    finally:
+        bar.close()
     title = (f"hocp fit: {', '.join(names)} of {cfg.name} ({args.config or 'oty77.yaml'}) "
              f"from {', '.join(str(p) for p in args.data)}")
     header = (f"Fitted by hocp fit from {args.config or 'oty77.yaml'} and "

@@ -206,8 +206,13 @@ class FitResult:
     q: np.ndarray = field(repr=False, default=None)
 
 
-def fit(problem: Problem, max_evaluations: int = 60, progress=None) -> FitResult:
-    """Solve, re-estimate the channels' noise, solve again; then the statistics."""
+def fit(problem: Problem, max_evaluations: int = 60, progress=None,
+        evaluated=None) -> FitResult:
+    """Solve, re-estimate the channels' noise, solve again; then the statistics.
+
+    ``progress(stage, sol)`` after each of the two solves; ``evaluated(stage, cost)``
+    after every evaluation of the residuals (for a progress display), cost half their
+    sum of squares."""
     t0 = time.perf_counter()
     lo, hi = problem.params.bounds
     big = np.full(len(problem.recs), np.inf)
@@ -217,7 +222,13 @@ def fit(problem: Problem, max_evaluations: int = 60, progress=None) -> FitResult
     for stage in ("nominal noise", "estimated noise"):
         from scipy.optimize import least_squares   # imported here: only fits need it
 
-        sol = least_squares(problem.residuals, q,
+        def residuals(q, stage=stage):
+            r = problem.residuals(q)
+            if evaluated:
+                evaluated(stage, 0.5 * float(r @ r))
+            return r
+
+        sol = least_squares(residuals, q,
                             jac=lambda q: problem.weighted(q)[1], bounds=bounds,
                             method="trf", x_scale=1.0, xtol=1e-9, ftol=1e-12, gtol=1e-10, max_nfev=max_evaluations)
         q = sol.x
