@@ -88,7 +88,7 @@ def test_exact_hessian_and_the_gauss_newton_fallback_reach_the_same_point():
 def test_rms_bound_output_gain_and_warm_starts_as_in_the_full_transcription():
     cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
                   protocol={"magnetization": None}, numerics={"substeps": 1})
-    p = tracking_problem(cfg, 500, amplitude=500e-6, periods=0.5)
+    p = tracking_problem(cfg, 500, amplitude=90e-6, periods=0.5)
     lazy, full = Condensed(p).solve(), MultipleShooting(p, rms_in_nlp=True).solve()
     assert lazy.success and full.success
     assert any(ph.get("rms_bound") for ph in lazy.stats["hessian_phases"])

@@ -1,6 +1,7 @@
 """The direct solver on the hysteretic design model: it tracks, respects its bounds, is
 locally optimal, and says so when a reference is out of the actuator's reach."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -73,7 +74,7 @@ def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(t
     out = tmp_path / "solve"
     args = ("solve", "--config", str(cfg), "--freq", "500", "--periods", "0.5", "--out", str(out),
             "--quiet")
-    proc = hocp(*args, "--amplitude", "500")
+    proc = hocp(*args, "--amplitude", "90")
     assert proc.returncode == 1
     assert "above ocp.acceptable_error_percent" in proc.stderr and "Traceback" not in proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -91,7 +92,7 @@ def test_reference_beyond_the_stroke_is_reported_failed_and_overwrites_nothing(t
     assert again.returncode == 2 and "--force" in again.stderr
     assert (out / "control.csv").read_bytes() == before
     # stopped before converging, at its bounds: the message says which, and what to try
-    short = hocp(*args[:-3], "--out", str(tmp_path / "short"), "--quiet", "--amplitude", "500",
+    short = hocp(*args[:-3], "--out", str(tmp_path / "short"), "--quiet", "--amplitude", "90",
                  "--set", "ocp.ipopt.max_iter=3")
     assert short.returncode == 1 and "did not converge (Maximum_Iterations_Exceeded)" in short.stderr
     assert "at its bounds (" in short.stderr and "smaller --amplitude" in short.stderr
@@ -240,7 +241,7 @@ def test_a_solve_above_the_rms_bound_is_solved_again_with_it():
     active, and the lazy solve ends where a solve with the bound from the start does."""
     cfg = variant(material={"grid": {"n_coercive": 2, "n_interaction": 8}},
                   protocol={"magnetization": None}, numerics={"substeps": 1})
-    problem = tracking_problem(cfg, 500, amplitude=500e-6, periods=0.5)
+    problem = tracking_problem(cfg, 500, amplitude=90e-6, periods=0.5)
     lazy = MultipleShooting(problem).solve()
     direct = MultipleShooting(problem, rms_in_nlp=True).solve()
     assert lazy.success and direct.success, (lazy.status, direct.status)
@@ -284,3 +285,23 @@ def test_an_output_gain_solves_the_design_with_its_force_scaled():
         ms.solve(first, output_gain=0.0)
     with pytest.raises(ValueError, match="hessian"):
         ms.solve(first, hessian="newton")
+
+
+def test_a_reference_beyond_the_stroke_is_refused_before_the_solve():
+    """The amplitude bound (extreme magnetizations, a square wave's fundamental, the
+    structure's gain) refuses 500 um at once, naming what the actuator reaches, and never
+    refuses a reference a solve reaches (30 um, and 60 um which it nearly reaches)."""
+    import time
+
+    from hysteresis_ocp.errors import InputError
+    cfg = variant(**SMALL)
+    act = Actuator(cfg)
+    t0 = time.process_time()
+    with pytest.raises(InputError, match=r"amplitude 500 um: beyond .* at most \d+(\.\d+)? um"):
+        tracking_problem(cfg, 1000, amplitude=500e-6, actuator=act)
+    assert time.process_time() - t0 < 5.0
+    bound = act.amplitude_bound(1000, act.C_y, math.sqrt(2) * cfg.coil.current_rating_A_rms)
+    r = MultipleShooting(tracking_problem(cfg, 1000, amplitude=30e-6, periods=1,
+                                          actuator=act)).solve()
+    assert r.success and np.max(np.abs(r.y)) < bound
+    assert 60e-6 < bound < 500e-6

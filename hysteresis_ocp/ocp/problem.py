@@ -188,6 +188,7 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
     check_frequency(freq, cfg.rig.sample_rate_Hz)
     act = actuator or Actuator(cfg)
     o = cfg.ocp
+    asked = None if reference is None else float(np.max(np.abs(reference)))
     if reference is None:
         amp = o.reference.amplitude_m if amplitude is None else amplitude
         per = o.reference.periods if periods is None else periods
@@ -197,6 +198,7 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
         if not (per > 0 and math.isfinite(per)):
             raise InputError(f"--periods {per:g}: must be > 0 and finite")
         reference = sine_reference(freq, amp, per, act.dt)
+        asked = amp
     if reference.size < 3:
         raise InputError(f"--periods: the horizon must span at least 2 samples of "
                          f"{act.dt:g} s")
@@ -206,12 +208,19 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
     if o.output not in ("displacement", "measurement"):
         raise InputError(f"ocp.output {o.output!r}: must be 'displacement' or 'measurement'")
     rating = cfg.coil.current_rating_A_rms
+    peak = o.current_peak_A or math.sqrt(2) * rating
+    C_out = act.C_y if o.output == "displacement" else act.C_meas
+    bound = act.amplitude_bound(freq, C_out, peak)
+    if float(np.max(np.abs(reference))) > bound:
+        raise InputError(f"amplitude {asked * 1e6:.4g} um: beyond what {cfg.name} can reach "
+                         f"at {freq:g} Hz with currents within {peak:.3g} A (its {o.output} "
+                         f"moves at most {bound * 1e6:.3g} um there)")
     lead = int(round(o.reference.lead_in_s / act.dt))
     return TrackingProblem(
         actuator=act, prepared=prepare(act), reference=np.asarray(reference, float),
         frequency_Hz=freq, Q=o.weights.Q_per_m2_s, R=o.weights.R_per_V2_s,
         P=o.weights.P_per_m2, u_max=cfg.rig.dac.range_V,
-        current_peak=o.current_peak_A or math.sqrt(2) * rating,
+        current_peak=peak,
         current_rms=rating if o.rms_current_bound else None,
         Rd=o.weights.Rd_per_V2_s, lead_in=lead, output=o.output,
         input=route)
