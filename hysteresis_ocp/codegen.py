@@ -27,6 +27,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from . import cache
 from .config.loader import ConfigError
 
 CC = os.environ.get("HOCP_CC", "gcc")
@@ -34,9 +35,8 @@ FLAGS = ("-O2", "-fPIC", "-shared")
 
 
 def cache_dir() -> Path:
-    root = os.environ.get("HOCP_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "hysteresis_ocp")
-    return Path(root)
+    """The cache folder (``cache.root``: HOCP_CACHE, or a temporary one if unwritable)."""
+    return cache.root()
 
 
 def eval_threads() -> int:
@@ -125,20 +125,15 @@ def derived(name: str, source: ca.Function, build) -> ca.Function:
     if key in _DERIVED:
         return _DERIVED[key]
     target = cache_dir() / f"{key}.casadi"
-    f = None
-    if target.exists():
-        try:
-            f = ca.Function.load(str(target))
-        except RuntimeError:      # a file from another casadi build: build it again
-            f = None
+    f = _load_verified(target)
     if f is None:
         f = build()
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
-            partial = target.with_suffix(f".{os.getpid()}.tmp")
+            partial = cache.partial(target)
             f.save(str(partial))
-            os.replace(partial, target)   # atomic, as for the compiled libraries
-        except OSError:
+            cache.install(partial, target)   # atomic and sealed, as the compiled libraries
+        except (OSError, RuntimeError):
             pass                          # an unwritable cache costs time, not results
     if len(_DERIVED) >= 8:                # a sweep over many models: keep the latest
         _DERIVED.pop(next(iter(_DERIVED)))
@@ -158,14 +153,40 @@ def compile_function(f: ca.Function) -> ca.Function:
         code = (Path(tmp) / f"{name}.c").read_text()
     digest = hashlib.sha256((code + " ".join(FLAGS) + ca.__version__).encode()).hexdigest()[:16]
     target = cache_dir() / f"{name}-{digest}.so"
-    if not target.exists():
+    # never load a library that is not the one built: a truncated one kills the process
+    # (SIGBUS), an empty one fails to open; missing, damaged or unsealed, it is built again
+    if not cache.verified(target) and not _build_library(code, target):
+        return f   # keep working in the virtual machine; nothing is lost but speed
+    return ca.external(name, str(target))
+
+
+def _build_library(code: str, target: Path) -> bool:
+    """Compile ``code`` to the shared library ``target``, atomically (parallel processes
+    never load a partial file) and sealed (``cache.install``); False if that fails."""
+    src, partial = cache.partial(target.with_suffix(".c")), cache.partial(target)
+    try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        src = target.with_suffix(".c")
         src.write_text(code)
-        partial = target.with_suffix(f".{os.getpid()}.tmp")
         proc = subprocess.run([CC, *FLAGS, str(src), "-o", str(partial), "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
-            return f   # keep working in the virtual machine; nothing is lost but speed
-        os.replace(partial, target)   # atomic: parallel processes never load a partial file
-    return ca.external(name, str(target))
+            return False
+        cache.install(partial, target)
+        os.replace(src, target.with_suffix(".c"))   # kept beside it, to read
+        return True
+    except OSError:
+        return False
+    finally:
+        for leftover in (src, partial):
+            leftover.unlink(missing_ok=True)
+
+
+def _load_verified(target: Path) -> ca.Function | None:
+    """The derived Function saved at ``target``, if it matches its seal and this casadi
+    reads it; else None (it is built again)."""
+    if not cache.verified(target):
+        return None
+    try:
+        return ca.Function.load(str(target))
+    except RuntimeError:          # a file from another casadi build
+        return None

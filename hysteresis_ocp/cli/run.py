@@ -1,20 +1,24 @@
 """``hocp run EXPERIMENT.yaml``: a sweep of controllers on the virtual rig (Table 3)."""
 from __future__ import annotations
 
+import ctypes
 import json
 import multiprocessing
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from pathlib import Path
 
 from tqdm import tqdm
 
 from ..errors import InputError
-from .. import io
+from .. import cache, io
 from ..experiment import tables
 from ..experiment.sweep import Experiment, run_units
 
@@ -28,7 +32,9 @@ results/<name>/: runs/
 (one folder per case: a CSV per controller, ocp.csv, unit.json), <name>.csv and
 <name>.md (percent RMS error by eq. 35 with the square root, beside the paper's values)
 and the figures. Started again, it skips the cases already finished; a case that fails
-is recorded with its reason, the others go on, and the exit code is 1."""
+is recorded with its reason, the others go on, and the exit code is 1. Stopped (Ctrl-C,
+SIGTERM), it stops its workers, writes the tables of the cases finished and exits with
+130 (143); started again, it ends with the tables of an uninterrupted run."""
 
 
 def add_parser(sub) -> None:
@@ -49,6 +55,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    with _Stop() as stop:
+        return _run(args, stop)
+
+
+def _run(args, stop: "_Stop") -> int:
     t0 = time.perf_counter()
     path = Path(args.experiment)
     if not path.exists():
@@ -78,49 +89,54 @@ def run(args) -> int:
     spec_data = exp.spec.model_dump()
     interrupted = False
     returned: dict[str, dict] = {}
-    if todo:
+    if todo and not stop.signum:
         workers = min(jobs, len(groups))
         limit_blas_threads()
+        cache.root()      # an unwritable cache: its stand-in chosen (and said) once, for all
         ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                   initializer=_worker_init, initargs=(os.getpid(),))
         bar = tqdm(total=len(todo), desc=exp.spec.name, unit="case", disable=args.quiet)
+        completed = False
         try:
             futures = [pool.submit(run_units, spec_data, str(path), g,
                                    [str(runs / u["id"]) for u in g])
                        for g in groups]
-            for f in as_completed(futures):
-                for rec in f.result():
-                    returned[rec["id"]] = rec
-                    if rec["status"] != "done":
-                        bar.write(f"  {rec['id']}: FAILED ({rec['reason']})")
-                    bar.update()
+            with stop.armed():
+                for f in as_completed(futures):
+                    for rec in f.result():
+                        returned[rec["id"]] = rec
+                        if rec["status"] != "done":
+                            bar.write(f"  {rec['id']}: FAILED ({rec['reason']})")
+                        bar.update()
+            completed = True
         except (KeyboardInterrupt, BrokenProcessPool) as exc:
             # keep what finished (each case's unit.json); the next start resumes
             interrupted = "interrupted" if isinstance(exc, KeyboardInterrupt) else "a worker died"
-            pool.shutdown(wait=False, cancel_futures=True)
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                proc.terminate()
         finally:
             bar.close()
-            pool.shutdown(wait=True, cancel_futures=True)
+            _stop_workers(pool, terminate=not completed)   # before the tables are written
+    # from here a signal only ends the run once the tables are written (atomically)
     records = tables.load_records(runs, exp.units, returned)
     table = tables.rows(records, exp.spec)
     tables.write_tables(folder, exp.spec.name, table, exp.spec, records)
     figs = tables.figures(folder, runs, records, exp.spec)
     io.mark(folder, [f"{exp.spec.name}.csv", f"{exp.spec.name}.md", "summary.json", *figs])
     failed = [r for r in records if r["status"] != "done"]
-    io.write_json(folder / "summary.json", {
+    tables.write_atomically(folder / "summary.json", lambda p: io.write_json(p, {
         "experiment": exp.spec.name, "cases": len(records), "finished": len(records) - len(failed),
         "failed": [{"id": r["id"], "reason": r.get("reason", "")} for r in failed],
         "skipped_as_finished": skipped, "wall_s_this_start": time.perf_counter() - t0,
-        "figures": figs})
+        "figures": figs}))
+    if stop.signum and not interrupted:
+        interrupted = "interrupted"
     if not args.quiet:
         print((folder / f"{exp.spec.name}.md").read_text())
         print(f"wrote {folder}/ ({time.perf_counter() - t0:.1f} s)")
     if interrupted:
         print(f"hocp run: {interrupted}; {len(records) - len(failed)} of {len(records)} cases "
               f"finished, tables written; run the same command again to resume", file=sys.stderr)
-        return 130
+        return 128 + stop.signum if stop.signum else 130
     if failed:
         print(f"hocp run: {len(failed)} of {len(records)} cases failed: "
               + "; ".join(f"{r['id']}: {r.get('reason', '')}" for r in failed), file=sys.stderr)
@@ -166,5 +182,101 @@ def _claim(folder: Path, exp: Experiment, force: bool) -> None:
             shutil.rmtree(folder)
     folder.mkdir(parents=True, exist_ok=True)
     io.mark(folder, ["experiment.json", "runs"])
-    io.write_json(manifest, {"digest": exp.digest, "source": str(exp.source),
-                             "spec": exp.spec.model_dump()})
+    tables.write_atomically(manifest, lambda p: io.write_json(p, {
+        "digest": exp.digest, "source": str(exp.source), "spec": exp.spec.model_dump()}))
+
+
+class _Stop:
+    """SIGINT and SIGTERM during ``hocp run``. While :meth:`armed` (the main process
+    waits for its workers) the first one raises KeyboardInterrupt; at any other moment it
+    is only remembered (``signum``) and the run ends after writing the tables, so that a
+    Ctrl-C never leaves a half-written manifest or table behind."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._armed = False
+        self._old: dict = {}
+
+    def __enter__(self) -> "_Stop":
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = self.signum or signum
+        if self._armed:
+            self._armed = False           # once: the cleanup after it is not cut short
+            raise KeyboardInterrupt
+
+    @contextmanager
+    def armed(self):
+        self._armed = True
+        try:
+            if self.signum:
+                self._armed = False
+                raise KeyboardInterrupt
+            yield
+        finally:
+            self._armed = False
+
+
+def _stop_workers(pool: ProcessPoolExecutor, terminate: bool, grace_s: float = 5.0) -> None:
+    """End the pool; with ``terminate`` (an interrupt, a worker lost) its workers are
+    terminated (SIGTERM, then SIGKILL after ``grace_s``) and waited for, so that none
+    finishes a case after the tables have counted what is on disk. (The workers are
+    taken before ``shutdown``, which forgets them.)"""
+    if not terminate:
+        pool.shutdown(wait=True)
+        return
+    procs = multiprocessing.active_children()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join()
+    pool.shutdown(wait=True)
+
+
+PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent: int) -> None:
+    """In each worker: ignore SIGINT, and end when the main process ends. A Ctrl-C
+    reaches the whole process group; IPOPT takes it as an error in a callback and the
+    solve would go on as an unconverged one (then recorded as finished). The main process
+    decides instead: it terminates the workers, and their cases count as not run."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _end_with(parent)
+
+
+def _end_with(parent: int) -> None:
+    """SIGKILL this process when ``parent`` ends, whatever ends it (SIGKILL too): Linux's
+    parent-death signal, elsewhere a thread that polls the parent's pid. No orphans that
+    run to the end of their cases and then block forever."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl")
+        poll = False
+    except (OSError, AttributeError):
+        poll = True
+    if os.getppid() != parent:        # it ended before the signal was set up
+        os._exit(1)
+    if poll:
+        threading.Thread(target=_poll_parent, args=(parent,), daemon=True).start()
+
+
+def _poll_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)

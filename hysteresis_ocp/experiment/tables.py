@@ -3,7 +3,9 @@ values) and the figures (analogues of the paper's Figures 9, 10 and 11)."""
 from __future__ import annotations
 
 import csv
+import io as textio
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -42,12 +44,27 @@ def rows(records: list[dict], spec) -> list[dict]:
     return out
 
 
+def write_atomically(path: Path, write) -> None:
+    """``write(p)`` to a name of this process's beside ``path`` (same suffix), then moved
+    to ``path``: a reader, or an interrupted run, never leaves a partial file there."""
+    path = Path(path)
+    partial = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
+    try:
+        write(partial)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
+
+
 def write_tables(folder: Path, name: str, table: list[dict], spec, records: list[dict]) -> None:
+    """``<name>.csv`` (``rows``) and ``<name>.md``, each written atomically."""
     keys = list(dict.fromkeys(k for r in table for k in r))
-    with open(folder / f"{name}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(table)
+    text = textio.StringIO(newline="")
+    w = csv.DictWriter(text, fieldnames=keys)
+    w.writeheader()
+    w.writerows(table)
+    write_atomically(folder / f"{name}.csv",
+                     lambda p: p.write_text(text.getvalue(), newline=""))
     lines = [f"# {spec.name}: percent RMS tracking error (eq. 35 with the square root; "
              f"designed for and judged on the {spec.error_on})", "", spec.description.strip(),
              "", "Each controller's error on the measured displacement (what the rig's sensor "
@@ -85,7 +102,7 @@ def write_tables(folder: Path, name: str, table: list[dict], spec, records: list
                   f"{o['solve_s']:.1f} | {_number(o.get('percent_rms_error_predicted')):.2g} |"
                   for i, o in ocp]
     lines += _calibration_lines(records, spec)
-    (folder / f"{name}.md").write_text("\n".join(lines) + "\n")
+    write_atomically(folder / f"{name}.md", lambda p: p.write_text("\n".join(lines) + "\n"))
 
 
 def _calibration_lines(records: list[dict], spec) -> list[str]:
@@ -198,20 +215,19 @@ def figures(folder: Path, runs: Path, records: list[dict], spec) -> list[str]:
                          if (runs / r["id"] / f"{c}.csv").exists()}
               for r in done}
     y_col = "y_meas_m" if spec.error_on == "measurement" else "y_m"
-    written = []
-    plots.tracking_grid(folder / "figure9_tracking.png", [
-        (r["id"], traces[r["id"]], y_col) for r in done],
-        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: tracking and error")
-    written.append("figure9_tracking.png")
+    labels = {c: LABELS[c] for c in spec.controllers}
     top = sorted(done, key=lambda r: r["frequency_Hz"])
     last = top[-1]
-    plots.tracking_grid(folder / "figure10_zoom.png", [
-        (f"{last['id']}, last two periods", traces[last["id"]], y_col)],
-        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: zoom",
-        window=2 / last["frequency_Hz"])
-    written.append("figure10_zoom.png")
-    plots.currents(folder / "figure11_currents.png", [
-        (r["id"], traces[r["id"]]) for r in top[-2:]],
-        {c: LABELS[c] for c in spec.controllers}, f"{spec.name}: current inputs")
-    written.append("figure11_currents.png")
-    return written
+    drawn = {
+        "figure9_tracking.png": lambda p: plots.tracking_grid(p, [
+            (r["id"], traces[r["id"]], y_col) for r in done], labels,
+            f"{spec.name}: tracking and error"),
+        "figure10_zoom.png": lambda p: plots.tracking_grid(p, [
+            (f"{last['id']}, last two periods", traces[last["id"]], y_col)], labels,
+            f"{spec.name}: zoom", window=2 / last["frequency_Hz"]),
+        "figure11_currents.png": lambda p: plots.currents(p, [
+            (r["id"], traces[r["id"]]) for r in top[-2:]], labels,
+            f"{spec.name}: current inputs")}
+    for name, draw in drawn.items():
+        write_atomically(folder / name, draw)
+    return list(drawn)

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import hashlib
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..codegen import cache_dir
+from .. import cache as cache_files
 from ..config.schema import Protocol
 from .actuator import Actuator, ModelRangeError, SimulationResult
 
@@ -64,7 +65,7 @@ class PreparedRig:
 def prepare(act: Actuator, cache: bool = True) -> PreparedRig:
     """Run the magnetization part of the protocol from the initial state.
 
-    With ``cache``, the result is kept in the cache folder (``codegen.cache_dir``) under
+    With ``cache``, the result is kept in the cache folder (``cache.root``) under
     a hash of everything the run depends on: the actuator's ``model_digest``, its initial
     state, the protocol's voltage and the sensor noise drawn for it. A later call with
     the same inputs (another command, a sweep's other process) reads it instead of
@@ -81,12 +82,12 @@ def prepare(act: Actuator, cache: bool = True) -> PreparedRig:
         for a in (s0, u, noise):
             h.update(np.ascontiguousarray(a, float).tobytes())
         h.update(repr(act.cfg.protocol.subtract_remnant).encode())
-        path = cache_dir() / "protocol" / f"prepared-{h.hexdigest()[:24]}.npz"
-        if path.exists():
+        path = cache_files.root() / "protocol" / f"prepared-{h.hexdigest()[:24]}.npz"
+        if cache_files.verified(path):      # a damaged or unsealed file: run it again, replace it
             try:
                 return PreparedRig.load(path)
-            except (OSError, ValueError, KeyError):
-                pass                  # unreadable: run it again and replace it
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+                pass                  # (sealed, but not readable by this numpy)
     try:
         res = act.simulate(u, s0=s0, noise=noise)
     except ModelRangeError as exc:     # say which run left the model's range
@@ -95,7 +96,9 @@ def prepare(act: Actuator, cache: bool = True) -> PreparedRig:
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            prepared.save(path)
+            partial = cache_files.partial(path)
+            prepared.save(partial)
+            cache_files.install(partial, path)      # atomic and sealed
         except OSError:
             pass                      # an unwritable cache costs time, not results
     return prepared
