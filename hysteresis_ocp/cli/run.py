@@ -99,9 +99,14 @@ def _run(args, stop: "_Stop") -> int:
         bar = tqdm(total=len(todo), desc=exp.spec.name, unit="case", disable=args.quiet)
         completed = False
         try:
-            futures = [pool.submit(run_units, spec_data, str(path), g,
-                                   [str(runs / u["id"]) for u in g])
-                       for g in groups]
+            # the workers start (in submit) with SIGINT blocked, until they ignore it
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                futures = [pool.submit(run_units, spec_data, str(path), g,
+                                       [str(runs / u["id"]) for u in g])
+                           for g in groups]
+            finally:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
             with stop.armed():
                 for f in as_completed(futures):
                     for rec in f.result():
@@ -256,6 +261,7 @@ def _worker_init(parent: int) -> None:
     solve would go on as an unconverged one (then recorded as finished). The main process
     decides instead: it terminates the workers, and their cases count as not run."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _end_with(parent)
 
 
