@@ -121,6 +121,7 @@ def test_a_read_only_cache_folder_falls_back_to_a_temporary_folder(warm, tmp_pat
             d.chmod(0o755)
 
 
+@pytest.mark.slow
 def test_a_sweep_on_an_unwritable_cache_warns_once_for_all_its_workers(tmp_path):
     """hocp run chooses the stand-in folder before it starts its workers: one warning,
     one temporary folder, the workers share it."""
