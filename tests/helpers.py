@@ -1,8 +1,11 @@
 """Helpers shared by the test modules (no test module imports another)."""
+import csv
 import subprocess
 import sys
 
 import numpy as np
+
+from conftest import CONFIGS
 
 HOCP = [sys.executable, "-m", "hysteresis_ocp.cli.main"]
 
@@ -35,3 +38,25 @@ def cost_by_simulation(problem, act, u):
     feasible = (np.max(np.abs(i)) <= problem.current_peak
                 and np.mean(i[1:]**2) <= problem.current_rms**2)
     return J, feasible
+
+
+# a sweep on the default actuator's small grid (tests of hocp run)
+TINY = {"material": "{grid: {n_coercive: 2, n_interaction: 8}}",
+        "protocol": "{magnetization: null}", "numerics": "{substeps: 1}"}
+
+
+def experiment(tmp_path, name="tiny", cases="[{frequency_Hz: 500}, {frequency_Hz: 1000}]",
+               extra=""):
+    overrides = "\n".join(f"  {k}: {v}" for k, v in TINY.items())
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(f"name: {name}\ndesign: {CONFIGS / 'oty77.yaml'}\nplant: {CONFIGS / 'oty77.yaml'}\n"
+                 f"design_overrides:\n{overrides}\n  ocp: {{output: measurement}}\n"
+                 f"plant_overrides:\n{overrides}\n  rig: {{noise: {{displacement_V_rms: 4.0e-4}}}}\n"
+                 "controllers: [pi, open_loop, hybrid]\n"
+                 "reference: {amplitude_m: 10.0e-6, periods: 1}\n"
+                 f"cases: {cases}\n{extra}")
+    return f
+
+
+def table(folder, name="tiny"):
+    return list(csv.DictReader(open(folder / f"{name}.csv")))

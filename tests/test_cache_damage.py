@@ -12,7 +12,7 @@ import pytest
 
 from conftest import CONFIGS
 from hysteresis_ocp import cache
-from test_cli import HOCP
+from helpers import HOCP
 
 KINDS = ("*.so", "*.casadi", "protocol/*.npz")
 

@@ -13,8 +13,7 @@ import pytest
 
 from hysteresis_ocp.cli.run import _Stop
 from hysteresis_ocp.experiment.tables import write_atomically
-from test_cli import HOCP
-from test_sweep import experiment, table
+from helpers import HOCP, experiment, table
 
 # longest first (hocp run's order): the 800-sample case, then the 600-sample case, which
 # is running when the first one's unit.json appears, then the short one

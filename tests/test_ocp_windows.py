@@ -63,13 +63,18 @@ def test_stitched_solution_is_the_design_models_trajectory(case):
     assert np.max(np.abs(win.u)) <= p.u_max
 
 
-def test_windows_converge_to_the_full_horizon_solve_as_the_overlap_grows(case):
+@pytest.mark.parametrize("method, overlaps", [("full", (0, 5, 10, 20)), ("condensed", (5, 10, 20))])
+def test_windows_converge_to_the_full_horizon_solve_as_the_overlap_grows(case, method, overlaps):
     """Measured (2 x 8 grid, 15 kept samples): cost ratio 1.98, 1.17, 1.03, 1.002 and input
-    gap 0.87, 0.33, 0.11, 0.017 of the full solve's peak for overlaps 0, 5, 10, 20."""
-    _, p, full = case
+    gap 0.87, 0.33, 0.11, 0.017 of the full solve's peak for overlaps 0, 5, 10, 20. (Without
+    overlap the windows' residuals are large; the condensed method's exact-Hessian phase
+    does not converge in one of them within 200 iterations, the full one's does.)"""
+    _, _, full = case
+    cfg = variant(**SMALL, ocp={"weights": {"R_per_V2_s": 1e-3}, "method": method})
+    p = tracking_problem(cfg, 1000, periods=4, actuator=Actuator(cfg, quantize=False))
     assert full.success
     ratio, gap = [], []
-    for overlap in (0, 5, 10, 20):
+    for overlap in overlaps:
         w = solve_in_windows(p, 15, overlap)
         assert w.success, w.status
         ratio.append(w.cost / full.cost)

@@ -1,5 +1,4 @@
 """hocp run: experiment files, parallel sweeps that resume, failures recorded per case."""
-import csv
 import json
 import os
 
@@ -8,28 +7,7 @@ import pytest
 
 from conftest import CONFIGS
 from hysteresis_ocp import io
-from helpers import assert_clean_error, hocp
-
-TINY = {"material": "{grid: {n_coercive: 2, n_interaction: 8}}",
-        "protocol": "{magnetization: null}", "numerics": "{substeps: 1}"}
-
-
-def experiment(tmp_path, name="tiny", cases="[{frequency_Hz: 500}, {frequency_Hz: 1000}]",
-               extra=""):
-    overrides = "\n".join(f"  {k}: {v}" for k, v in TINY.items())
-    f = tmp_path / f"{name}.yaml"
-    f.write_text(f"name: {name}\ndesign: {CONFIGS / 'oty77.yaml'}\nplant: {CONFIGS / 'oty77.yaml'}\n"
-                 f"design_overrides:\n{overrides}\n  ocp: {{output: measurement}}\n"
-                 f"plant_overrides:\n{overrides}\n  rig: {{noise: {{displacement_V_rms: 4.0e-4}}}}\n"
-                 "controllers: [pi, open_loop, hybrid]\n"
-                 "reference: {amplitude_m: 10.0e-6, periods: 1}\n"
-                 f"cases: {cases}\n{extra}")
-    return f
-
-
-def table(folder, name="tiny"):
-    return list(csv.DictReader(open(folder / f"{name}.csv")))
-
+from helpers import TINY, assert_clean_error, experiment, hocp, table  # noqa: F401
 
 def test_sweep_writes_tables_and_figures_and_hybrid_beats_pi(tmp_path):
     out = tmp_path / "res"
