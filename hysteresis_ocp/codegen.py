@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -30,7 +31,32 @@ import numpy as np
 from .config.loader import ConfigError
 
 CC = os.environ.get("HOCP_CC", "gcc")
-FLAGS = ("-O2", "-fPIC", "-shared")
+# -O3 without reassociation or contraction (no -ffast-math, -ffp-contract=off): every
+# operation as written, so results are bitwise those of -O2; errno-free libm calls let
+# sqrt inline. -march=x86-64-v3 (AVX2, FMA instructions, not contracted) where the CPU has it.
+FLAGS = ("-O3", "-fno-math-errno", "-ffp-contract=off", "-fno-semantic-interposition",
+         "-fPIC", "-shared")
+_X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave",
+              "cx16", "lahf_lm", "popcnt", "sse4_1", "sse4_2", "ssse3"}
+
+
+def target_arch() -> str | None:
+    """"x86-64-v3" if this machine's CPU has every feature of that level (Linux
+    /proc/cpuinfo), else None (generic code for the compiler's default target)."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return None
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return "x86-64-v3" if _X86_64_V3 <= set(line.split(":", 1)[1].split()) else None
+    except OSError:
+        pass
+    return None
+
+
+def compile_flags(arch: str | None) -> tuple[str, ...]:
+    return FLAGS + ((f"-march={arch}",) if arch else ())
 
 
 def cache_dir() -> Path:
@@ -79,13 +105,26 @@ class Accumulator:
     def __init__(self, f: ca.Function, longest: int = 512):
         if longest < 1 or longest & (longest - 1):
             raise ValueError(f"longest: must be a power of two, not {longest}")
+        if not all(f.sparsity_in(j).is_dense() for j in range(f.n_in())) or not all(
+                f.sparsity_out(j).is_dense() for j in range(2)) or f.n_out() != 2:
+            raise ValueError(f"Accumulator: {f.name()} must have dense inputs and two dense "
+                             "outputs (s_next, out)")
         self.f, self.longest = f, longest
         self._runners: dict[int, ca.Function] = {}
+        self._buffers: dict[int, tuple] = {}
 
     def _runner(self, m: int) -> ca.Function:
         if m not in self._runners:
             self._runners[m] = self.f.mapaccum(m)
         return self._runners[m]
+
+    def _buffer(self, m: int):
+        """(FunctionBuffer, its evaluation) of the m-sample runner, built once: inputs
+        and outputs are read and written in place in numpy arrays (converting a
+        DM of states to numpy cost more than a sample of the default plant)."""
+        if m not in self._buffers:
+            self._buffers[m] = self._runner(m).buffer()
+        return self._buffers[m]
 
     def run(self, s0, *inputs, keep_states: bool = False):
         inputs = [np.asarray(x, float) for x in inputs]
@@ -93,22 +132,35 @@ class Accumulator:
         if n < 0 or any(x.ndim != 2 or x.shape[1] != n for x in inputs):
             raise ValueError("Accumulator.run: every input must be 2-D with one column per "
                              f"sample, got shapes {[x.shape for x in inputs]}")
-        s = np.asarray(s0, float).ravel()
-        states, outputs, a = [], [], 0
+        s = np.array(s0, float).ravel()
+        ns, ny = self.f.size1_out(0), self.f.size1_out(1)
+        rows = [self.f.numel_in(j) for j in range(self.f.n_in())]
+        if rows != [s.size, *(x.shape[0] for x in inputs)]:
+            raise ValueError(f"Accumulator.run: {self.f.name()} takes a state of {rows[0]} "
+                             f"and inputs of {rows[1:]} rows, got {s.size} and "
+                             f"{[x.shape[0] for x in inputs]}")
+        # column-major blocks as CasADi reads and writes them: sample k is row k here
+        cols = [np.ascontiguousarray(x.T) for x in inputs]
+        Y = np.empty((n, ny))
+        S = np.empty((n if keep_states else min(n, self.longest), ns))
+        a = 0
         while a < n:
             m = min(self.longest, 1 << ((n - a).bit_length() - 1))
-            S, Y = self._runner(m)(s, *(x[:, a:a + m] for x in inputs))
-            S = np.array(S)
-            s = S[:, -1]
-            outputs.append(np.array(Y))
-            if keep_states:
-                states.append(S)
+            buf, evaluate = self._buffer(m)
+            S_run = S[a:a + m] if keep_states else S[:m]
+            for j, v in enumerate((s, *(c[a:a + m] for c in cols))):
+                buf.set_arg(j, memoryview(v))
+            buf.set_res(0, memoryview(S_run))
+            buf.set_res(1, memoryview(Y[a:a + m]))
+            evaluate()
+            if buf.ret() != 0:
+                raise RuntimeError(f"Accumulator.run: {self.f.name()} failed at samples "
+                                   f"{a}..{a + m - 1}")
+            s = S_run[-1].copy()
             a += m
-        Y = np.hstack(outputs) if outputs else np.zeros((self.f.size1_out(1), 0))
         if not keep_states:
-            return s.reshape(-1, 1), Y        # for n = 0, s0
-        return (np.hstack(states) if states else np.zeros((s.size, 0))), Y
-
+            return s.reshape(-1, 1), Y.T        # for n = 0, s0
+        return S.T, Y.T
 
 def compiler_available() -> bool:
     return os.environ.get("HOCP_NO_COMPILE", "") == "" and shutil.which(CC) is not None
@@ -156,16 +208,28 @@ def compile_function(f: ca.Function) -> ca.Function:
         cg.add(f)
         cg.generate(tmp + os.sep)
         code = (Path(tmp) / f"{name}.c").read_text()
-    digest = hashlib.sha256((code + " ".join(FLAGS) + ca.__version__).encode()).hexdigest()[:16]
-    target = cache_dir() / f"{name}-{digest}.so"
+    arch = target_arch()
+    for target in dict.fromkeys((arch, None)):    # the CPU's level, then generic code
+        library = _build(name, code, compile_flags(target), target or "generic")
+        if library is not None:
+            return ca.external(name, str(library))
+    return f   # keep working in the virtual machine; nothing is lost but speed
+
+
+def _build(name: str, code: str, flags, tag: str) -> Path | None:
+    """The shared library of ``code`` built with ``flags``, from the cache if there;
+    None if the compiler fails. The file name carries the target tag and a hash of the
+    code, the flags and the casadi version."""
+    digest = hashlib.sha256((code + " ".join(flags) + ca.__version__).encode()).hexdigest()[:16]
+    target = cache_dir() / f"{name}-{tag}-{digest}.so"
     if not target.exists():
         target.parent.mkdir(parents=True, exist_ok=True)
         src = target.with_suffix(".c")
         src.write_text(code)
         partial = target.with_suffix(f".{os.getpid()}.tmp")
-        proc = subprocess.run([CC, *FLAGS, str(src), "-o", str(partial), "-lm"],
+        proc = subprocess.run([CC, *flags, str(src), "-o", str(partial), "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
-            return f   # keep working in the virtual machine; nothing is lost but speed
+            return None
         os.replace(partial, target)   # atomic: parallel processes never load a partial file
-    return ca.external(name, str(target))
+    return target

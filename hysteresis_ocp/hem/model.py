@@ -18,7 +18,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from ..codegen import Accumulator
+from ..codegen import Accumulator, compile_function
+from .active import active_grid_function, limit_thresholds
 from .kernel import (KernelParameters, fraction_step, kernel_update,
                      kernel_update_with_slope, local_magnetization, relaxed_fraction)
 
@@ -107,18 +108,33 @@ class HEM:
         return ca.Function("hem_kernel", [x, H, HI, Hc, dt],
                            list(kernel_update_with_slope(x, H + HI, Hc, dt, self.kernel)))
 
-    def update(self, x, H, dt):
+    def update(self, x, H, dt, active: bool = False):
         """(x', M', dM'/dH) for the whole grid, for numeric grids (CasADi MX or SX).
 
         The kernel function is mapped over the grid, so generated code loops over kernels
-        instead of repeating them."""
+        instead of repeating them. With ``active`` (a numeric dt; MX), kernels frozen or
+        saturated at the field get the kernel's limit instead of the full evaluation
+        (``hem.active``: the same to 1e-20 per kernel and step, thermal terms included);
+        the simulator's choice. Without it every kernel is evaluated in full: smooth
+        expressions for optimizers and fits."""
         n = self.n
-        f = self.kernel_function.map(n)
-        xs, Ms, dMs = f(ca.reshape(x, 1, n), ca.repmat(H, 1, n), ca.DM(self.HI).T,
-                        ca.DM(self.Hc).T, ca.repmat(dt, 1, n))
-        w = ca.DM(self.weights)
+        HI, Hc, w = ca.DM(self.HI).T, ca.DM(self.Hc).T, ca.DM(self.weights)
+        if active and self.kernel.mode == "rate_dependent":
+            xs, Ms, dMs = self._active_grid(slope=True)(
+                x, H, dt, *limit_thresholds(self.kernel, float(dt)))
+        else:
+            xs, Ms, dMs = self.kernel_function.map(n)(ca.reshape(x, 1, n), ca.repmat(H, 1, n),
+                                                      HI, Hc, ca.repmat(dt, 1, n))
         return (ca.reshape(xs, n, 1), ca.mtimes(Ms, w) + self._frozen(H),
                 ca.mtimes(dMs, w) + self.frozen_weight / self.kernel.eta)
+
+    def _active_grid(self, slope: bool) -> ca.Function:
+        """``active.active_grid_function`` of this grid, built once per HEM."""
+        cache = self.__dict__.setdefault("_active_grids", {})
+        if slope not in cache:
+            cache[slope] = active_grid_function(self.kernel, np.array(self.HI, float),
+                                                np.array(self.Hc, float), slope)
+        return cache[slope]
 
     # --- numeric helpers ---------------------------------------------------------------
     def relaxed_state(self, H: float, x=None, hold_s: float = 1.0) -> np.ndarray:
@@ -148,6 +164,7 @@ class HEM:
 
         x0 are the fractions at the first sample (default: virgin rod settled at H[0]);
         each later sample advances the fractions over dt with the field at that sample.
+        Runs compiled (``codegen.compile_function``) on the active set (``hem.active``).
         """
         H = np.asarray(H, float).ravel()
         x0 = self.relaxed_state(H[0]) if x0 is None else np.asarray(x0, float).ravel()
@@ -156,13 +173,26 @@ class HEM:
                              "fractions of a restricted HEM are x[hem.kept])")
         M0 = float(self.magnetization_function(x0, H[0]))
         n = H.size - 1
-        X, M = self._runner.run(x0, H[1:].reshape(1, -1), np.full((1, n), float(dt)))
+        inputs = [H[1:], np.full(n, float(dt))]
+        if self.kernel.mode == "rate_dependent":
+            inputs += [np.full(n, z) for z in limit_thresholds(self.kernel, float(dt))]
+        X, M = self._runner.run(x0, *(v.reshape(1, -1) for v in inputs))
         return HEMResult(np.concatenate([[M0], M.ravel()]), X[:, -1])
 
     @cached_property
     def _runner(self) -> Accumulator:
-        """``step_function`` over a field history (see ``codegen.Accumulator``)."""
-        return Accumulator(self.step_function)
+        """The simulation step over a field history (see ``codegen.Accumulator``):
+        ``step_function`` on the active set, (x, H, dt, Zf, Zs) -> (x', M'), compiled;
+        ``step_function`` itself for kernels without switching likelihoods."""
+        if self.kernel.mode != "rate_dependent":
+            return Accumulator(compile_function(self.step_function))
+        x = ca.MX.sym("x", self.n)
+        H, dt, Zf, Zs = (ca.MX.sym(s) for s in ("H", "dt", "Zf", "Zs"))
+        xs, Ms = self._active_grid(slope=False)(x, H, dt, Zf, Zs)
+        M = ca.mtimes(Ms, ca.DM(self.weights)) + self._frozen(H)
+        step = ca.Function("hem_step_active", [x, H, dt, Zf, Zs], [xs, M],
+                           ["x", "H", "dt", "Zf", "Zs"], ["x_next", "M"])
+        return Accumulator(compile_function(step))
 
 
 def _column(v):

@@ -100,7 +100,11 @@ _HEMS: dict[str, tuple] = {}     # see Actuator._hem_and_initial_fractions
 class Actuator:
     """Plant built from an :class:`ActuatorConfig` (design model or virtual rig)."""
 
-    def __init__(self, cfg: ActuatorConfig, quantize: bool = True, compiled: bool = True):
+    def __init__(self, cfg: ActuatorConfig, quantize: bool = True, compiled: bool = True,
+                 active_set: bool = True):
+        """``quantize``: DAC and ADC rounding; ``compiled``: the step as generated C;
+        ``active_set``: the coil solve evaluates the HEM on its active set (``hem.active``;
+        frozen and saturated kernels by their exact limits), else every kernel in full."""
         self.cfg = cfg
         self.dt = 1.0 / cfg.rig.sample_rate_Hz
         self.substeps = cfg.numerics.substeps
@@ -113,6 +117,7 @@ class Actuator:
         self.newton_iterations = cfg.numerics.coil_newton_iterations
         self.quantize = quantize
         self.compiled = compiled
+        self.active_set = active_set
         self.layout = Layout(self.hem.n, self.mech.n)
         self.Phi, self.G0, self.G1 = foh_discretize(self.mech, self.h)
         self.C_y = np.hstack([self.structure.C, np.zeros((1, self.sensor.n))])
@@ -197,9 +202,14 @@ class Actuator:
         L, h = self.layout, self.h
         v_end, v_mean = chain.amplifier_step(s[L.v_amp], u_held, self.cfg.rig.amplifier, h)
         H_new, x_new, M_new, r = self.coil.solve_field(s[L.lam], s[L.i], s[L.M], v_mean, h,
-                                                       s[L.x], self.hem.update,
+                                                       s[L.x], self._hem_update,
                                                        self.newton_iterations)
         return self._advance(s, v_end, v_mean, H_new, x_new, M_new), r
+
+    def _hem_update(self, x, H, dt):
+        """The HEM step of the simulator's coil solve: on the active set unless the
+        actuator was built without it."""
+        return self.hem.update(x, H, dt, active=self.active_set)
 
     def substep_given_field(self, s, u_held, H_new, M_new=None):
         """(state after one substep, residuals) for a trial end-of-substep field.
