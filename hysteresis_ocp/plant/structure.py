@@ -98,7 +98,7 @@ def reduced_basis(M, K, tip, modes: int) -> np.ndarray:
     basis, the exact static compliance: the dropped modes act only through their static
     flexibility, which is accurate well below the first of them (docs/model.md,
     "Reduced rod")."""
-    import scipy.linalg   # here, not at the top: see foh_discretize
+    import scipy.linalg   # here, not at the top: its import costs more than a plant build
 
     _, shapes = scipy.linalg.eigh(K, M, subset_by_index=[0, modes - 1])
     Q, _ = np.linalg.qr(np.hstack([shapes, np.linalg.solve(K, tip)]))
@@ -138,11 +138,63 @@ def foh_discretize(ss: StateSpace, dt: float):
     big[:n, :n] = ss.A * dt
     big[:n, n:n + m] = ss.B * dt
     big[n:n + m, n + m:] = np.eye(m)
-    import scipy.linalg   # here, not at the top: its import takes longer than an actuator build
-
-    E = scipy.linalg.expm(big)
+    E = expm(big)
     Phi, Gam, Lam = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
     return Phi, Gam - Lam, Lam
+
+
+# Higham (2005), "The scaling and squaring method for the matrix exponential revisited":
+# the [13/13] Pade coefficients and the 1-norm up to which that approximant has backward
+# error below the unit roundoff
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def expm(A: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring with the [13/13] Pade approximant
+    (Higham 2005), in numpy: the plant's discretizations need one small exponential,
+    and importing scipy.linalg for it cost more than building the plant."""
+    A, d = _balance(np.asarray(A, float))
+    norm = np.linalg.norm(A, 1)
+    s = max(0, int(np.ceil(np.log2(norm / _THETA13)))) if norm > 0 else 0
+    A = A / 2.0**s
+    b, eye = _PADE13, np.eye(A.shape[0])
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2)
+             + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
+    E = np.linalg.solve(V - U, V + U)
+    for _ in range(s):
+        E = E @ E
+    return E * (d[:, None] / d[None, :])        # undo the balancing: D E D^-1
+
+
+def _balance(A: np.ndarray):
+    """(D^-1 A D, diag D) with D a diagonal of powers of two (exact) that makes each
+    state's row and column norms alike (Parlett and Reinsch, as LAPACK's dgebal). The
+    plant's states span many decades (metres, volts): without it the norm, and the
+    squarings the exponential needs, grow by orders of magnitude."""
+    A, d = A.copy(), np.ones(A.shape[0])
+    for _ in range(100):                          # converges in a few sweeps
+        changed = False
+        for i in range(A.shape[0]):
+            c = np.sum(np.abs(A[:, i])) - abs(A[i, i])
+            r = np.sum(np.abs(A[i, :])) - abs(A[i, i])
+            if c <= 0 or r <= 0:
+                continue
+            f = 2.0 ** np.floor(0.5 * np.log2(r / c) + 0.5)
+            if f != 1 and c * f + r / f < 0.95 * (c + r):
+                A[:, i] *= f
+                A[i, :] /= f
+                d[i] *= f
+                changed = True
+        if not changed:
+            break
+    return A, d
 
 
 def foh_step(Phi, G0, G1, z, F, F_next):
