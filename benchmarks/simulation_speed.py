@@ -1,89 +1,121 @@
-"""Plant simulation speed as a real-time factor (signal seconds per wall-clock second).
+"""Simulation speed, this code beside a previous commit's, in one run (CPU time).
 
-Run:  python benchmarks/simulation_speed.py [--seconds 1.0] [--repeat 1] [--runner-build]
+Run:  python benchmarks/simulation_speed.py [--seconds 1.0] [--rounds 3] [--baseline REV]
+      [--hem-steps 73000] [--hem-baseline-steps 2000] [--no-baseline] [--runner-build]
 
-For the default grid (configs/oty77.yaml, 8 x 32 kernels), a fine grid (16 x 64) and the
-virtual rig of the experiments (configs/oty77-rig.yaml: distributed rod, sharp kernel on
-24 x 96), one second of a 300 Hz, 1 V DAC sine at the 10 kHz rig rate after the
-magnetization half cycle. Prints the build time (CasADi graph and C compilation, or
-loading the cached library) and the half cycle's time separately from the simulation
-time, and first the time of one kernel evaluation, the unit of all of it. The drive's
-first run (which also builds the mapaccum runners, see ``codegen.Accumulator``) is
-printed apart; the simulation time is of the runs after it. With ``--repeat N`` those
-are N and the best and the median are printed (the machine's timings vary by tens of
-percent from run to run). ``--runner-build`` prints instead how long building
-``mapaccum(n)`` of the default plant step takes for several n (why ``Actuator.simulate``
-uses the power-of-two runs of ``codegen.Accumulator``). Target of issue 2: real-time
-factor >= 100 on the default grid.
+Cases, each timed by CPU time (time.process_time) in a fresh process per round, this
+code and the baseline alternating (``git archive REV`` of the package into a temporary
+folder; default REV: the fork point of HEAD from main):
+
+* plant simulation through the public API (``Actuator.simulate``) of ``--seconds`` of a
+  300 Hz, 1 V DAC sine after the magnetization half cycle (read from the cache), for
+  the default grid (configs/oty77.yaml), a fine grid (16 x 64) and the experiments' rig
+  (configs/oty77-rig.yaml); printed as real-time factor, signal seconds per CPU second.
+  The first drive (which builds the runners) is not timed; the build (compiled step,
+  from the cache when warm) is printed apart.
+* ``HEM.simulate`` of the docs/hem.md kernel on a 40 x 40 grid, a 100 Hz sine of
+  40 +- 14 kA/m at dt = 1e-4 s, ``--hem-steps`` steps. The baseline ran it in CasADi's
+  virtual machine, about 12 minutes for 73 000 steps: it is timed over
+  ``--hem-baseline-steps`` and scaled to the same count (marked "scaled").
+
+Medians and ranges over the rounds are printed. ``--runner-build`` prints instead how long
+building ``mapaccum(n)`` of the default plant step takes for several n (why the runner
+uses runs of power-of-two lengths, ``codegen.Accumulator``).
 """
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from hysteresis_ocp.config import load_config
-from hysteresis_ocp.config.loader import deep_merge, read_config_data, resolve_config_path
-from hysteresis_ocp.config import validate_config
-from hysteresis_ocp.plant import Actuator
-from hysteresis_ocp.plant.protocol import prepare
+ROOT = Path(__file__).resolve().parents[1]
+PLANTS = {"default 8x32": ("oty77.yaml", None), "fine 16x64": ("oty77.yaml", (16, 64)),
+          "rig 24x96": ("oty77-rig.yaml", None)}
 
 
-def measure(cfg, seconds: float, repeat: int = 1) -> dict:
-    t0 = time.perf_counter()
+# --- worker: runs against whatever hysteresis_ocp is on the path ----------------------
+def _plant(case: str, seconds: float) -> dict:
+    from hysteresis_ocp.config import load_config, validate_config
+    from hysteresis_ocp.config.loader import deep_merge, read_config_data, resolve_config_path
+    from hysteresis_ocp.plant import Actuator
+    from hysteresis_ocp.plant.protocol import prepare
+
+    name, grid = PLANTS[case]
+    cfg = load_config(name) if grid is None else validate_config(deep_merge(
+        read_config_data(resolve_config_path(name)),
+        {"material": {"grid": {"n_coercive": grid[0], "n_interaction": grid[1]}}}))
+    t0 = time.process_time()
     act = Actuator(cfg)
     act.step_function
-    build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    prepared = prepare(act, cache=False)      # the simulation, not the cache read
-    protocol = time.perf_counter() - t0
+    build = time.process_time() - t0
+    prepared = prepare(act)
     n = int(round(seconds / act.dt))
     u = np.sin(2 * np.pi * 300 * act.dt * np.arange(n))
-    t0 = time.perf_counter()
-    act.simulate(u, s0=prepared.state)       # builds the mapaccum runners it needs, once
-    first = time.perf_counter() - t0
-    walls = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        act.simulate(u, s0=prepared.state)
-        walls.append(time.perf_counter() - t0)
-    best, median = min(walls), float(np.median(walls))
-    return {"kernels": act.hem.n, "substeps": act.substeps, "build_s": build,
-            "protocol_s": protocol, "first_s": first, "us_per_sample": 1e6 * best / n,
-            "us_per_sample_median": 1e6 * median / n, "real_time_factor": seconds / best}
+    act.simulate(u, s0=prepared.state)                 # builds the runners
+    t0 = time.process_time()
+    act.simulate(u, s0=prepared.state)
+    cpu = time.process_time() - t0
+    return {"build_s": build, "cpu_s": cpu, "signal_s": n * act.dt, "kernels": act.hem.n}
 
 
-def kernel_ns(cfg, n: int = 25600, repeats: int = 30) -> float:
-    """Time of one HEM kernel evaluation (fraction, magnetization and dM/dH, compiled as
-    the simulator's are), ns: the best of ``repeats`` calls over n kernels of the
-    config's grid at fields spread over 20-60 kA/m."""
-    import casadi as ca
+def _hem(steps: int) -> dict:
+    from hysteresis_ocp.hem import HEM, KernelParameters, LogNormal, Normal
 
-    from hysteresis_ocp.codegen import compile_function
-
-    hem = Actuator(cfg).hem
-    f = hem.kernel_function.map(n)
-    args = f.mx_in()
-    run = compile_function(ca.Function("kernel_speed", args, f.call(args)))
-    rng = np.random.default_rng(0)
-    reps = -(-n // hem.n)
-    values = [rng.uniform(0, 1, n), rng.uniform(20e3, 60e3, n),
-              np.tile(np.array(hem.HI).ravel(), reps)[:n],
-              np.tile(np.array(hem.Hc).ravel(), reps)[:n],
-              np.full(n, 1 / (cfg.rig.sample_rate_Hz * cfg.numerics.substeps))]
-    dm = [ca.DM(v[None, :]) for v in values]
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        run(*dm)
-        best = min(best, time.perf_counter() - t0)
-    return 1e9 * best / n
+    kernel = KernelParameters(eta=1 / 3.3, M_R=190e3, gamma=6.06e-7, tau=7.2e-9)
+    hem = HEM(kernel, LogNormal(median=4e3, sigma=0.6), Normal(mean=0, std=30e3), 40, 40)
+    dt = 1e-4
+    H = 40e3 + 14e3 * np.sin(2 * np.pi * 100 * dt * np.arange(steps + 1))
+    t0 = time.process_time()
+    hem.simulate(H[:600], dt)                          # compiles (or loads) and builds
+    build = time.process_time() - t0
+    t0 = time.process_time()
+    hem.simulate(H, dt)
+    return {"build_s": build, "cpu_s": time.process_time() - t0, "steps": steps}
 
 
-def runner_build_times(cfg, lengths=(511, 512, 1000, 2048, 5000, 10000, 20000)) -> None:
+def worker(args) -> None:
+    out = _hem(args.steps) if args.case == "hem" else _plant(args.case, args.seconds)
+    print(json.dumps(out))
+
+
+# --- driver -----------------------------------------------------------------------------
+def _baseline_tree(rev: str, tmp: str) -> Path:
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "hysteresis_ocp", "configs"],
+                             capture_output=True, check=True).stdout
+    with tarfile.open(fileobj=__import__("io").BytesIO(archive)) as tar:
+        tar.extractall(tmp, filter="data")
+    return Path(tmp)
+
+
+def _run(path: Path, case: str, seconds: float, steps: int) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(path), OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, __file__, "--worker", case, "--seconds",
+                           str(seconds), "--steps", str(steps)],
+                          capture_output=True, text=True, env=env, cwd=ROOT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{case} under {path}: {proc.stderr.strip().splitlines()[-1]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _summary(values) -> str:
+    v = np.asarray(values)
+    return f"{np.median(v):8.3f} ({v.min():.3f}-{v.max():.3f})"
+
+
+def runner_build_times(lengths=(511, 512, 1000, 2048, 5000, 10000, 20000)) -> None:
     """Time to build ``step_function.mapaccum(n)`` (not to run it), s, for each n."""
-    f = Actuator(cfg).step_function
+    from hysteresis_ocp.config import load_config
+    from hysteresis_ocp.plant import Actuator
+
+    f = Actuator(load_config("oty77.yaml")).step_function
     for n in lengths:
         t0 = time.perf_counter()
         f.mapaccum(n)
@@ -93,31 +125,50 @@ def runner_build_times(cfg, lengths=(511, 512, 1000, 2048, 5000, 10000, 20000)) 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=1.0)
-    p.add_argument("--repeat", type=int, default=1,
-                   help="runs of each simulation; the best and the median are printed")
-    p.add_argument("--runner-build", action="store_true",
-                   help="only the build times of mapaccum(n) of the plant step")
+    p.add_argument("--rounds", type=int, default=3, help="processes per case and code")
+    p.add_argument("--baseline", default=None, help="git revision to compare with "
+                   "(default: the fork point of HEAD from main)")
+    p.add_argument("--no-baseline", action="store_true")
+    p.add_argument("--hem-steps", type=int, default=73000)
+    p.add_argument("--hem-baseline-steps", type=int, default=2000)
+    p.add_argument("--cases", default="default 8x32,fine 16x64,rig 24x96,hem")
+    p.add_argument("--runner-build", action="store_true")
+    p.add_argument("--worker", help=argparse.SUPPRESS)
+    p.add_argument("--steps", type=int, default=0, help=argparse.SUPPRESS)
     args = p.parse_args()
-    if args.repeat < 1:
-        p.error(f"--repeat {args.repeat}: must be at least 1")
-    cfg = load_config("oty77.yaml")
+    if args.worker:
+        args.case = args.worker
+        return worker(args)
     if args.runner_build:
-        return runner_build_times(cfg)
-    print(f"one HEM kernel evaluation (value and dM/dH, compiled), default config: "
-          f"{kernel_ns(cfg):.0f} ns ({Actuator(cfg).hem.kernel_function.n_instructions()} "
-          "CasADi instructions)")
-    base = read_config_data(resolve_config_path("oty77.yaml"))
-    grids = {"default 8x32": load_config("oty77.yaml"),
-             "fine 16x64": validate_config(deep_merge(
-                 base, {"material": {"grid": {"n_coercive": 16, "n_interaction": 64}}})),
-             "rig 24x96": load_config("oty77-rig.yaml")}
-    print(f"{'grid':14s} {'kernels':>7s} {'substeps':>8s} {'build s':>8s} {'half cycle s':>12s} "
-          f"{'first run s':>11s} {'us/sample':>10s} {'median':>8s} {'real-time factor':>17s}")
-    for name, cfg in grids.items():
-        r = measure(cfg, args.seconds, args.repeat)
-        print(f"{name:14s} {r['kernels']:7d} {r['substeps']:8d} {r['build_s']:8.2f} "
-              f"{r['protocol_s']:12.2f} {r['first_s']:11.2f} {r['us_per_sample']:10.1f} "
-              f"{r['us_per_sample_median']:8.1f} {r['real_time_factor']:17.3f}")
+        return runner_build_times()
+    if args.rounds < 1 or args.seconds <= 0 or args.hem_steps < 1:
+        p.error("--rounds, --seconds and --hem-steps must be positive")
+    cases = [c.strip() for c in args.cases.split(",")]
+    with tempfile.TemporaryDirectory() as tmp:
+        codes = {"this code": ROOT}
+        if not args.no_baseline:
+            rev = args.baseline or subprocess.run(
+                ["git", "-C", str(ROOT), "merge-base", "HEAD", "main"],
+                capture_output=True, text=True, check=True).stdout.strip()
+            codes[f"baseline {rev[:8]}"] = _baseline_tree(rev, tmp)
+        print(f"CPU time, median (range) of {args.rounds} processes each; "
+              f"{args.seconds:g} s of drive; real-time factor = signal s / CPU s")
+        for case in cases:
+            results = {label: [] for label in codes}
+            for _ in range(args.rounds):               # alternate the codes
+                for label, path in codes.items():
+                    steps = args.hem_steps if label == "this code" else args.hem_baseline_steps
+                    results[label].append(_run(path, case, args.seconds, steps))
+            for label, rs in results.items():
+                if case == "hem":
+                    scale = args.hem_steps / rs[0]["steps"]
+                    note = "" if scale == 1 else f"  (timed over {rs[0]['steps']} steps, scaled)"
+                    print(f"HEM.simulate 40x40, {args.hem_steps} steps, {label:18s} CPU s "
+                          f"{_summary([r['cpu_s'] * scale for r in rs])}{note}")
+                else:
+                    print(f"plant {case:13s} ({rs[0]['kernels']:4d} kernels) {label:18s} "
+                          f"real-time factor {_summary([r['signal_s'] / r['cpu_s'] for r in rs])}"
+                          f"  build s {_summary([r['build_s'] for r in rs])}")
 
 
 if __name__ == "__main__":

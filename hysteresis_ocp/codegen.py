@@ -5,7 +5,10 @@ The model equations stay CasADi expressions; this only changes how they are eval
 CasADi generates C for a Function, gcc builds a shared library in a cache folder keyed
 by a hash of the generated code, and ``casadi.external`` loads it. The same code on the
 same machine is compiled once (seconds), later runs load it in milliseconds. Without a C
-compiler the Function is returned as it is and runs in CasADi's virtual machine.
+compiler (or with HOCP_NO_COMPILE set) the Function is returned as it is and runs in
+CasADi's virtual machine. The flags (``FLAGS``) keep every floating-point operation as
+written; on a CPU with the x86-64-v3 features the code is built for that level, and the
+library's name says which target it was built for (``compile_flags``, ``target_arch``).
 
 ``Accumulator`` runs a step Function over a horizon of any length from a few mapaccum
 runners, built once (building one costs about as much as running it).
@@ -99,8 +102,10 @@ class Accumulator:
     s at 20 000, `python benchmarks/simulation_speed.py --runner-build`; running the
     default plant over 10 000 samples takes 1.2-1.7 s), and a runner per length would
     pay it for every new length. Here a horizon is cut into runs of power-of-two lengths
-    up to ``longest`` (10 000 = 19 x 512 + 256 + 16), each runner built once. The steps are the same evaluations in the same order: the numbers
-    are bitwise those of one mapaccum(n)."""
+    up to ``longest`` (10 000 = 19 x 512 + 256 + 16), each runner built once. The steps
+    are the same evaluations in the same order: the numbers are bitwise those of one
+    mapaccum(n). Each runner reads its inputs from and writes its states and outputs
+    into numpy arrays (``Function.buffer``), without DM conversions."""
 
     def __init__(self, f: ca.Function, longest: int = 512):
         if longest < 1 or longest & (longest - 1):

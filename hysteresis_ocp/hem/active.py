@@ -150,9 +150,10 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
     # limits at the fractions 1, 0 or x, times 0 where the kernel is active; there the
     # conditional gives the full kernel and 0 elsewhere: each sum has one term nonzero
     limits = _limit(up + frozen * xr, H + HI_r, Hc_r, dt, p, slope)
+    active = 1 - at_limit
     flags = ca.SX.sym("active", 1, block)
-    some = ca.Function("hem_block_some", [flags], [ca.sum2(flags) > 0]).map(nb)(1 - at_limit)
-    fulls = blocks(some, 1 - at_limit, xr, H, HI_r, Hc_r, dt)
+    some = ca.Function("hem_block_some", [flags], [ca.sum2(flags) > 0]).map(nb)(active)
+    fulls = blocks(some, active, xr, H, HI_r, Hc_r, dt)
     rows = [f_out + (l_out if j == 0 else at_limit * l_out)
             for j, (f_out, l_out) in enumerate(zip(fulls, limits))]
     if nb * block > n:
