@@ -167,6 +167,7 @@ class Accumulator:
             return s.reshape(-1, 1), Y.T        # for n = 0, s0
         return S.T, Y.T
 
+
 def compiler_available() -> bool:
     return os.environ.get("HOCP_NO_COMPILE", "") == "" and shutil.which(CC) is not None
 

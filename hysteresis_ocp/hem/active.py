@@ -50,7 +50,7 @@ def limit_errors(p: KernelParameters, dt: float, Z: float, saturated: bool):
     <= sqrt(pi) and |d log erfcx/dz| <= min(sqrt(2), 1/z). Frozen: 1 - exp(-c (g1 + g2))
     <= c (g1 + g2). Saturated: 1 - x_eq <= g1/g2 and the decay exp(-c g2) <= exp(-c
     sqrt(pi) Z), with g2 exp(-c g2) decreasing once c g2 >= 1 (callers keep c sqrt(pi) Z
-    >= 1). The terms follow the chain of ``kernel._update`` term by term (docs/hem.md)."""
+    >= 1). The terms follow the chain of ``kernel._update`` term by term."""
     a, c, M_R, eta = p.a, p.rate_prefactor * dt, p.M_R, p.eta
     s = p.thermal_scale if p.thermal_average else 0.0
     g = math.exp(-Z * Z)                       # bound on the small rate's 1/erfcx

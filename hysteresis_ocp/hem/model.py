@@ -112,7 +112,7 @@ class HEM:
         """(x', M', dM'/dH) for the whole grid, for numeric grids (CasADi MX or SX).
 
         The kernel function is mapped over the grid, so generated code loops over kernels
-        instead of repeating them. With ``active`` (a numeric dt; MX), kernels frozen or
+        instead of repeating them. With ``active`` (a numeric dt), kernels frozen or
         saturated at the field get the kernel's limit instead of the full evaluation
         (``hem.active``: the same to 1e-20 per kernel and step, thermal terms included);
         the simulator's choice. Without it every kernel is evaluated in full: smooth
