@@ -18,7 +18,9 @@ folder; default REV: the fork point of HEAD from main):
   virtual machine, about 12 minutes for 73 000 steps: it is timed over
   ``--hem-baseline-steps`` and scaled to the same count (marked "scaled").
 
-Medians and ranges over the rounds are printed. ``--runner-build`` prints instead how long
+Medians and ranges over the rounds are printed. ``--active-counts`` prints instead, for
+each plant, how many kernels are away from their limits (so evaluated in full) at the
+fields of the drive's samples, on average. ``--runner-build`` prints instead how long
 building ``mapaccum(n)`` of the default plant step takes for several n (why the runner
 uses runs of power-of-two lengths, ``codegen.Accumulator``).
 """
@@ -110,6 +112,33 @@ def _summary(values) -> str:
     return f"{np.median(v):8.3f} ({v.min():.3f}-{v.max():.3f})"
 
 
+def active_counts(seconds: float) -> None:
+    """Mean number of kernels away from their limits at the drive's sample fields."""
+    from hysteresis_ocp.config import load_config, validate_config
+    from hysteresis_ocp.config.loader import deep_merge, read_config_data, resolve_config_path
+    from hysteresis_ocp.hem.active import limit_thresholds
+    from hysteresis_ocp.plant import Actuator
+    from hysteresis_ocp.plant.protocol import prepare
+
+    for case, (name, grid) in PLANTS.items():
+        cfg = load_config(name) if grid is None else validate_config(deep_merge(
+            read_config_data(resolve_config_path(name)),
+            {"material": {"grid": {"n_coercive": grid[0], "n_interaction": grid[1]}}}))
+        act = Actuator(cfg)
+        n = int(round(seconds / act.dt))
+        res = act.simulate(np.sin(2 * np.pi * 300 * act.dt * np.arange(n)),
+                           s0=prepare(act).state)
+        hem, p = act.hem, act.hem.kernel
+        Zf, Zs = limit_thresholds(p, act.h)
+        HI, Hc = np.array(hem.HI).ravel(), np.array(hem.Hc).ravel()
+        He = res["H"][:, None] + HI
+        z1, z2 = -p.a * (He + Hc), p.a * (He - Hc)
+        at_limit = (z1 >= Zs) | (z2 >= Zs) | ((z1 <= -Zf) & (z2 <= -Zf))
+        print(f"plant {case:13s}: {hem.n} kernels, {(~at_limit).sum(1).mean():.1f} away from "
+              f"their limits on average (Zf {Zf:.2f}, Zs {Zs:.2f}: {Zf / p.a:.4g} and "
+              f"{Zs / p.a:.4g} A/m)")
+
+
 def runner_build_times(lengths=(511, 512, 1000, 2048, 5000, 10000, 20000)) -> None:
     """Time to build ``step_function.mapaccum(n)`` (not to run it), s, for each n."""
     from hysteresis_ocp.config import load_config
@@ -133,6 +162,7 @@ def main():
     p.add_argument("--hem-baseline-steps", type=int, default=2000)
     p.add_argument("--cases", default="default 8x32,fine 16x64,rig 24x96,hem")
     p.add_argument("--runner-build", action="store_true")
+    p.add_argument("--active-counts", action="store_true")
     p.add_argument("--worker", help=argparse.SUPPRESS)
     p.add_argument("--steps", type=int, default=0, help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -141,6 +171,8 @@ def main():
         return worker(args)
     if args.runner_build:
         return runner_build_times()
+    if args.active_counts:
+        return active_counts(args.seconds)
     if args.rounds < 1 or args.seconds <= 0 or args.hem_steps < 1:
         p.error("--rounds, --seconds and --hem-steps must be positive")
     cases = [c.strip() for c in args.cases.split(",")]
