@@ -9,7 +9,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "hysteresis_ocp"
 # bottom to top; a module may import its own layer and those before it
-LAYERS = ["errors", "metrics", "special", "codegen", "hem", "config", "io", "figures",
+LAYERS = ["errors", "cache", "metrics", "special", "codegen", "hem", "config", "io", "figures",
           "plant", "control", "ocp", "fit", "experiment", "cli"]
 
 

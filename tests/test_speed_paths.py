@@ -39,7 +39,8 @@ def test_the_compile_flags_and_target_change_no_bit(tmp_path, monkeypatch):
     H = np.linspace(-90e3, 90e3, 60)
     out = {}
     for tag, flags in builds.items():
-        lib = codegen._build("flags_check", code, flags, tag)
+        lib = tmp_path / f"flags_check-{tag}.so"
+        assert codegen._build_library(code, lib, flags)
         g = ca.external("flags_check", str(lib))
         out[tag] = [np.concatenate([np.array(v).ravel() for v in g(X[:, j], H[j])])
                     for j in range(60)]

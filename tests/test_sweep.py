@@ -141,7 +141,8 @@ def test_runs_differing_only_in_gains_or_plant_keys_share_one_solve(tmp_path):
 
 
 def test_a_failing_solve_fails_every_run_that_shares_it(tmp_path):
-    exp = experiment(tmp_path, cases="[{frequency_Hz: 500, amplitude_m: 500.0e-6}]",
+    # beyond reach (the error above 1 %), not beyond the amplitude bound (refused at once)
+    exp = experiment(tmp_path, cases="[{frequency_Hz: 500, amplitude_m: 90.0e-6}]",
                      extra="sweep: {design.control.pi.K_P_V_per_ppm: [0.005, 0.02]}\n")
     out = tmp_path / "res"
     proc = hocp("run", str(exp), "--out", str(out), "--quiet")
