@@ -63,7 +63,7 @@ class Indirect:
     of the start's gradient on one machine and not on another."""
 
     def __init__(self, problem: TrackingProblem, adjoint: str = "consistent",
-                 max_iter: int = 5000, tol: float = 1e-9, rel_tol: float = 1e-5):
+                 max_iter: int = 20000, tol: float = 1e-10, rel_tol: float = 1e-5):
         if problem.input != "field":
             raise InputError("--method indirect: only the field input (--input field); the "
                              "paper's indirect method optimizes the field")
