@@ -1,6 +1,7 @@
 """The documentation site builds: `mkdocs build --strict` (mkdocs.yml) passes, so every
 guide page is in the nav, every link and anchor resolves, and the API reference is
 generated from the docstrings without importing the package or CasADi."""
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -30,7 +31,7 @@ def test_docs_build_strictly_without_importing_the_package(tmp_path):
     run = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
         cwd=ROOT, capture_output=True, text=True, timeout=120,
-        env={"PYTHONPATH": str(stub), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+        env={**os.environ, "PYTHONPATH": str(stub)})
     assert run.returncode == 0, run.stderr[-3000:]
     for page, obj in API_OBJECTS.items():
         html = (site / "api" / page / "index.html").read_text()
