@@ -25,6 +25,7 @@ import os
 import platform
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -227,6 +228,7 @@ def _build_library(code: str, target: Path, flags) -> bool:
     (parallel processes never load a partial file) and sealed (``cache.install``); False
     if that fails."""
     src, partial = cache.partial(target.with_suffix(".c")), cache.partial(target)
+    _say_compiling()
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         src.write_text(code)
@@ -242,6 +244,17 @@ def _build_library(code: str, target: Path, flags) -> bool:
     finally:
         for leftover in (src, partial):
             leftover.unlink(missing_ok=True)
+
+
+_SAID = []
+
+
+def _say_compiling() -> None:
+    """Once per process, on a terminal: the first run on a machine compiles the model."""
+    if not _SAID and sys.stderr.isatty():
+        _SAID.append(True)
+        print(f"compiling the model for this machine (once; kept in {cache_dir()})",
+              file=sys.stderr, flush=True)
 
 
 def _load_verified(target: Path) -> ca.Function | None:

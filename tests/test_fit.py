@@ -216,7 +216,8 @@ def test_cli_writes_a_config_every_command_loads(cli_case):
     assert fitted.model_dump(exclude={"force", "description"}) == load_config(
         d / "start.yaml").model_dump(exclude={"force", "description"})
     assert {p.name for p in (d / "fitted-report").iterdir()} == {
-        ".hocp-results", "report.txt", "report.json", "fit-simulate.csv", "loops-simulate.png"}
+        ".hocp-results", "report.txt", "report.json", "fit-simulate.csv", "fit-simulate.mat",
+        "loops-simulate.png"}
     # nothing is overwritten without --force, and errors are one line with exit code 2
     before = (d / "fitted.yaml").read_bytes()
     again = hocp("fit", "rec/simulate.csv", "--config", "start.yaml", "--params",

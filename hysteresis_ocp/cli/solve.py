@@ -197,11 +197,7 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
     y_meas_nominal = (problem.predicted_measurement(r) if r.success
                       else np.full(r.t.size, np.nan))
     with folder as d:
-        columns = {"t_s": r.t, "V_dac_V": np.append(r.u, np.nan), "i_A": r.i,
-                   "H_A_per_m": r.H, "y_pred_m": r.y, "y_meas_nominal_m": y_meas_nominal,
-                   "r_m": r.reference}
-        if r.y_replay is not None:
-            columns["y_replay_m"] = r.y_replay
+        columns = r.columns(y_meas_nominal)
         # for a real-time board: the whole sequence it plays, the magnetization protocol
         # and then the drive, one DAC value per sample from t = 0, nothing missing
         dt = 1 / cfg.rig.sample_rate_Hz
@@ -234,11 +230,8 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
         # on the field route, what its reconstructed voltage does, not the field path
         y_shown = r.y if r.y_replay is None else r.y_replay
         label = "predicted" if r.y_replay is None else "voltage (32) replayed"
-        figures.draw(plots.signals, d / "solve.png", r.t, [
-            ("reference", r.reference * 1e6, "µm"), (label, y_shown * 1e6, "µm"),
-            ("error", (y_shown - r.reference) * 1e6, "µm"), ("DAC", np.append(r.u, r.u[-1]), "V"),
-            ("current", r.i, "A")],
-            f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
+        figures.draw(plots.solution, d / "solve.png", r.t, r.reference, y_shown, label, r.u,
+                     r.i, f"{cfg.name}: {args.freq:g} Hz, {_verdict(r)}")
         if not figures.close():
             print("hocp solve: solve.png could not be drawn; the data files are written",
                   file=sys.stderr)

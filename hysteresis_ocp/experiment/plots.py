@@ -35,6 +35,34 @@ def signals(path: Path, t, traces: list[tuple[str, object, str]], title: str) ->
     fig.savefig(path, dpi=120)
 
 
+def solution(path: Path, t, reference, y, label: str, u, i, title: str) -> None:
+    """An optimal solution: reference and ``label``ed output overlaid (um), the error
+    (nm), the DAC voltage as the zero-order hold it is (V, held over each sample) and the
+    coil current (A); t in s, lengths and voltages in SI."""
+    import numpy as np
+
+    fig, ax = subplots(4, 1, figsize=(9, 8.5), sharex=True,
+                       gridspec_kw={"height_ratios": [2, 1, 1.3, 1.3]})
+    ms = t * 1e3
+    ax[0].plot(ms, reference * 1e6, color="0.6", lw=3, label="reference")
+    ax[0].plot(ms, y * 1e6, color="C0", lw=1, label=label)
+    ax[0].set_ylabel("displacement (µm)")
+    ax[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8,
+                 frameon=False)             # above the axes: it hides no trace
+    ax[1].plot(ms, (y - reference) * 1e9, color="C3", lw=1)
+    ax[1].set_ylabel("error (nm)")
+    ax[2].step(ms, np.append(u, u[-1]), where="post", color="C2", lw=1)
+    ax[2].set_ylabel("DAC (V)")
+    ax[3].plot(ms, i, color="C1", lw=1)
+    ax[3].set_ylabel("current (A)")
+    ax[-1].set_xlabel("time (ms)")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
 def tracking_grid(path: Path, panels, labels: dict, title: str, window: float | None = None) -> None:
     """Per panel (title, {controller: table}, y column): reference and each controller's
     displacement above, its tracking error below (Figures 9 and 10). ``window``: show

@@ -361,13 +361,6 @@ def _ocp_record(sol, solved_in: str) -> dict:
             "percent_rms_error_predicted": sol.percent_rms_error, "solved_in": solved_in}
 
 
-def _ocp_columns(sol, y_meas_nominal) -> dict:
-    """A solve as ``ocp.csv``: the input, the predicted current and tracked output, the
-    predicted measurement (the hybrid's nominal) and the reference."""
-    return {"t_s": sol.t, "V_dac_V": np.append(sol.u, np.nan), "i_A": sol.i,
-            "y_pred_m": sol.y, "y_meas_nominal_m": y_meas_nominal, "r_m": sol.reference}
-
-
 def _nominal(problem, sol):
     """The solve's predicted measurement (``TrackingProblem.predicted_measurement``), or
     NaN for a solve that is not used."""
@@ -462,14 +455,14 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 _unit_noise(plant, spec, unit.get("leader", unit["id"]), n)))
             sol = solved["solution"]
             record["ocp"] = _ocp_record(sol, solved["solved_in"])
-            io.write_csv(out / "ocp.csv", _ocp_columns(sol, solved["y_meas_nominal"]))
+            io.write_table(out, "ocp", sol.columns(solved["y_meas_nominal"]))
             if "calibration" in solved:
                 cal = solved["calibration"]
                 record["calibration"] = {**cal["summary"], "uncalibrated_ocp": _ocp_record(
                     cal["nominal"], solved["solved_in"]), "uncalibrated": {}}
-                io.write_csv(out / "ocp_uncalibrated.csv",
-                             _ocp_columns(cal["nominal"], cal["nominal_y_meas"]))
-                io.write_csv(out / "calibration.csv", cal["recording"])
+                io.write_table(out, "ocp_uncalibrated",
+                               cal["nominal"].columns(cal["nominal_y_meas"]))
+                io.write_table(out, "calibration", cal["recording"])
             if sol.usable:
                 u_star = sol.u
             else:
@@ -495,7 +488,7 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
             ff = {"u_ff": u_star, "y_nominal": solved["y_meas_nominal"]} if law.feedforward else {}
             res = loop.run(ref, gains=gains, controller=ctl, noise=noise, **ff)
             t = res.t - lead * loop.dt
-            io.write_csv(out / f"{ctl}.csv", {
+            io.write_table(out, ctl, {
                 "t_s": t, "r_m": np.where(t >= -1e-12, ref, np.nan), "y_meas_m": res["y_meas"],
                 "y_m": res["y"], "u_V": res["u"], "u_ff_V": res["u_ff"], "V_dac_V": res["V_dac"],
                 "i_A": res["i"], "H_A_per_m": res["H"],

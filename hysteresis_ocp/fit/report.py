@@ -156,7 +156,7 @@ def write_outputs(folder: Path, problem: Problem, r: FitResult, title: str, fitt
             V_applied = problem.recs[k].data[-problem.model.m:].mean(axis=0)
             cols["V_applied_mean_V"] = np.append(V_applied, np.nan)
             cols["V_fitted_mean_V"] = np.append(V_applied + rV, np.nan)
-        io.write_csv(folder / f"fit-{stem}.csv", cols)
+        io.write_table(folder, f"fit-{stem}", cols)
         _loops(folder / f"loops-{stem}.png", d, y, V_applied, rV, rec.mask_y,
                f"{d.name}: measured and fitted")
 

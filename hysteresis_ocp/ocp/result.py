@@ -38,6 +38,21 @@ class OCPResult:
     stats: dict = field(default_factory=dict, repr=False)
     warm: dict = field(default_factory=dict, repr=False)   # primal/dual for warm starts
 
+    def columns(self, y_meas_nominal=None) -> dict:
+        """The solution as the table every command writes (``io.write_table``): t_s, the
+        DAC voltage held over each sample (NaN in the last row, which ends the drive),
+        the current, field and predicted output at each sample, the predicted
+        measurement about which a hybrid feeds back (if given), the reference (NaN over
+        the lead-in) and, on the field route, the replayed output."""
+        cols = {"t_s": self.t, "V_dac_V": np.append(self.u, np.nan), "i_A": self.i,
+                "H_A_per_m": self.H, "y_pred_m": self.y}
+        if y_meas_nominal is not None:
+            cols["y_meas_nominal_m"] = y_meas_nominal
+        cols["r_m"] = self.reference
+        if self.y_replay is not None:
+            cols["y_replay_m"] = self.y_replay
+        return cols
+
     @property
     def usable(self) -> bool:
         return self.success and self.reference_achieved
