@@ -324,3 +324,24 @@ def test_mat_files_refuse_a_vector_without_its_time_vector(tmp_path):
         hio.write_mat(tmp_path / "bad.mat", {"t_s": np.arange(3.0), "V_dac_V": np.ones(2)})
     with pytest.raises(ValueError, match="gain"):
         hio.write_mat(tmp_path / "bad.mat", {"fr": {"f_Hz": np.arange(2.0), "gain": np.ones(3)}})
+
+
+def test_a_coil_solve_stopped_short_is_counted_and_reported(quick_config, tmp_path):
+    """With 6 Newton corrections per substep one sample of this drive keeps a flux-balance
+    residual of 0.8 A/m (under the 1 A/m at which the run is refused): summary.json
+    counts it with the worst residual, and one warning line says so; with the default 30
+    corrections nothing is reported."""
+    few = tmp_path / "few.yaml"
+    few.write_text(f"extends: {quick_config}\nname: few\nnumerics: {{coil_newton_iterations: 6}}\n")
+    args = ("--freq", "500", "--amplitude", "2", "--periods", "2", "--quiet")
+    proc = hocp("simulate", "--plant", str(few), *args, "--out", str(tmp_path / "short"))
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "short" / "summary.json").read_text())
+    assert summary["coil_solve_short_samples"] >= 1
+    assert 1e-3 < summary["coil_residual_max_A_per_m"] < 1.0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "solved short of its tolerance" in lines[0]
+    ok = hocp("simulate", "--plant", str(quick_config), *args, "--out", str(tmp_path / "ok"))
+    good = json.loads((tmp_path / "ok" / "summary.json").read_text())
+    assert ok.returncode == 0 and ok.stderr == ""
+    assert good["coil_solve_short_samples"] == 0 and good["coil_residual_max_A_per_m"] < 1e-3

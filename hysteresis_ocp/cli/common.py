@@ -11,6 +11,7 @@ from .. import io
 from ..config import load_config
 from ..errors import MAX_DRIVE_SAMPLES, InputError
 from ..plant import chain
+from ..plant.actuator import COIL_RESIDUAL_REPORTED
 
 
 def add_config_options(p: argparse.ArgumentParser) -> None:
@@ -72,8 +73,13 @@ def rig_limits(signals, plant, y_meas_remnant: float = 0.0) -> dict:
     adc_v = ((np.asarray(signals["y_meas"], float) + y_meas_remnant)
              / chain.displacement_from_adc(1.0, rig))
     clipped = at_rails(adc_v, rig.adc)
+    residual = np.asarray(signals.get("coil_residual", np.zeros(1)), float)
     return {"dac_saturated_samples": int(np.sum(saturated)),
             "adc_clipped_samples": int(np.sum(clipped)),
+            # the coil's flux balance left above its reporting level (a Newton solve
+            # stopped short), and the worst residual
+            "coil_solve_short_samples": int(np.sum(residual > COIL_RESIDUAL_REPORTED)),
+            "coil_residual_max_A_per_m": float(np.max(residual, initial=0.0)),
             "current_rms_A": float(np.sqrt(np.mean(np.asarray(signals["i"], float) ** 2))),
             "current_rating_A_rms": plant.coil.current_rating_A_rms}
 
@@ -87,6 +93,11 @@ def warn_limits(command: str, limits: dict) -> None:
     if limits["adc_clipped_samples"]:
         said.append(f"the displacement's ADC clipped in {limits['adc_clipped_samples']} "
                     "samples (rig.probe, rig.signal_amplifier, rig.adc)")
+    if limits.get("coil_solve_short_samples"):
+        said.append(f"the coil's flux balance was solved short of its tolerance in "
+                    f"{limits['coil_solve_short_samples']} samples (worst residual "
+                    f"{limits['coil_residual_max_A_per_m']:.3g} A/m; numerics.substeps or "
+                    "numerics.coil_newton_iterations)")
     if limits["current_rms_A"] > limits["current_rating_A_rms"]:
         said.append(f"the coil's rms current {limits['current_rms_A']:.3g} A is above its "
                     f"rating {limits['current_rating_A_rms']:g} A (coil.current_rating_A_rms)")

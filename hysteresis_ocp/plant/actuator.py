@@ -35,6 +35,10 @@ OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas", "coil_resid
 # largest flux residual (A/m) the coil solve may leave: 1e-5 of the field's range, a
 # current error below 0.2 mA, under the current ADC's resolution (0.46 mA)
 COIL_RESIDUAL_LIMIT = 1.0
+# a residual above this (A/m) is a coil solve stopped short of its tolerance, counted and
+# reported: the Newton iteration's stall at the rounding of H leaves at most about
+# slope x 1e-8 A/m (4e-5 on the sharp rig kernel)
+COIL_RESIDUAL_REPORTED = 1e-3
 
 
 def sensor_noise(nz, n: int, rng: np.random.Generator) -> np.ndarray:
