@@ -33,10 +33,16 @@ class FigureWorker:
         r, w = os.pipe()
         pid = os.fork()
         if pid == 0:                                    # the child
-            os.close(w)
+            import signal
+
+            signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
+            # nothing of the parent's but its pipe and the standard streams: another
+            # worker's pipe held open here would keep that worker's close() waiting
+            os.closerange(3, r)
+            os.closerange(r + 1, max(os.sysconf("SC_OPEN_MAX"), r + 1))
             os._exit(_serve(r))
         os.close(r)
-        self._pid, self._pipe = pid, os.fdopen(w, "wb")
+        self._pid, self._pipe, self._failed = pid, os.fdopen(w, "wb"), False
 
     def draw(self, fn, *args) -> None:
         """Draw ``fn(*args)`` (in the child, or here without one)."""
@@ -45,8 +51,11 @@ class FigureWorker:
             return
         import pickle
 
-        pickle.dump((fn, args), self._pipe, protocol=pickle.HIGHEST_PROTOCOL)
-        self._pipe.flush()
+        try:
+            pickle.dump((fn, args), self._pipe, protocol=pickle.HIGHEST_PROTOCOL)
+            self._pipe.flush()
+        except OSError:          # the child died (matplotlib failed): close() says so
+            self._failed = True
 
     def close(self) -> bool:
         """Wait for the child; True if every figure was drawn."""
@@ -54,10 +63,13 @@ class FigureWorker:
 
         if self._pid is None:
             return True
-        self._pipe.close()
+        try:
+            self._pipe.close()
+        except OSError:
+            self._failed = True
         _, status = os.waitpid(self._pid, 0)
         self._pid = None
-        return os.waitstatus_to_exitcode(status) == 0
+        return not self._failed and os.waitstatus_to_exitcode(status) == 0
 
 
 def _serve(fd: int) -> int:

@@ -300,7 +300,7 @@ def _check_abscissae(arrays: dict, where: str) -> None:
 
 def write_table(folder: Path, stem: str, columns: dict, scalars: dict | None = None) -> list[str]:
     """The columns (equal lengths, the first the abscissa, names with units) as
-    ``<stem>.csv`` and, with ``scalars`` (numbers only), as ``<stem>.mat``: the one
+    ``<stem>.csv`` and, with ``scalars`` (numbers only) added, as ``<stem>.mat``: the one
     convention of every command's tables. Returns the file names written."""
     write_csv(Path(folder) / f"{stem}.csv", columns)
     arrays = {k: np.asarray(v, float) for k, v in columns.items()}

@@ -91,6 +91,9 @@ def test_rms_bound_output_gain_and_warm_starts_as_in_the_full_transcription():
     p = tracking_problem(cfg, 500, amplitude=90e-6, periods=0.5)
     lazy, full = Condensed(p).solve(), MultipleShooting(p, rms_in_nlp=True).solve()
     assert lazy.success and full.success
+    # the bound's re-solve keeps an explicit block length (its warm start needs the shape)
+    blocked = Condensed(p, block_samples=4).solve()
+    assert blocked.success and blocked.cost == pytest.approx(full.cost, rel=1e-6)
     assert any(ph.get("rms_bound") for ph in lazy.stats["hessian_phases"])
     assert np.mean(lazy.i[1:] ** 2) == pytest.approx(p.current_rms ** 2, rel=1e-6)
     assert lazy.cost == pytest.approx(full.cost, rel=1e-6)
@@ -140,3 +143,15 @@ def test_an_interrupted_solve_raises_and_is_never_a_result(cls):
         LOG.setLevel(level)
     assert handler.count == 2                          # it stopped where it was hit
     assert ms.solve().success                          # and the transcription still works
+
+
+def test_block_lengths_from_the_config_or_given():
+    """ocp.condensing_block_samples (50) by default; None is one block; blocks cover the
+    horizon's substeps in order."""
+    cfg = variant(**SMALL)
+    p = tracking_problem(cfg, 1000, periods=7)                 # 75 samples
+    assert p.N > 50
+    m = p.actuator.substeps
+    assert Condensed(p).blocks == [(0, 50 * m), (50 * m, p.N * m)]
+    assert Condensed(p, block_samples=None).blocks == [(0, p.N * m)]
+    assert Condensed(p, block_samples=30).block_starts == [0, 30, 60]

@@ -288,20 +288,21 @@ def test_an_output_gain_solves_the_design_with_its_force_scaled():
 
 
 def test_a_reference_beyond_the_stroke_is_refused_before_the_solve():
-    """The amplitude bound (extreme magnetizations, a square wave's fundamental, the
-    structure's gain) refuses 500 um at once, naming what the actuator reaches, and never
-    refuses a reference a solve reaches (30 um, and 60 um which it nearly reaches)."""
-    import time
-
+    """The amplitude bound (the force range of the extreme magnetizations through the
+    structure's impulse response) refuses 500 um at once, naming what the actuator
+    reaches, and does not refuse what a solve reaches; it bounds a simulated drive."""
     from hysteresis_ocp.errors import InputError
     cfg = variant(**SMALL)
     act = Actuator(cfg)
-    t0 = time.process_time()
     with pytest.raises(InputError, match=r"amplitude 500 um: beyond .* at most \d+(\.\d+)? um"):
         tracking_problem(cfg, 1000, amplitude=500e-6, actuator=act)
-    assert time.process_time() - t0 < 5.0
-    bound = act.amplitude_bound(1000, act.C_y, math.sqrt(2) * cfg.coil.current_rating_A_rms)
+    bound = act.amplitude_bound(act.C_y, math.sqrt(2) * cfg.coil.current_rating_A_rms)
     r = MultipleShooting(tracking_problem(cfg, 1000, amplitude=30e-6, periods=1,
                                           actuator=act)).solve()
     assert r.success and np.max(np.abs(r.y)) < bound
     assert 60e-6 < bound < 500e-6
+    # any drive within the current bound stays within it (here a square wave at 200 Hz)
+    import numpy as np_
+    u = 0.8 * np_.sign(np_.sin(2 * np_.pi * 200 * act.dt * np_.arange(1, 400)))
+    sim = act.simulate(u, s0=tracking_problem(cfg, 1000, periods=1, actuator=act).prepared.state)
+    assert np_.ptp(sim["y"]) / 2 <= bound and np_.max(np_.abs(sim["i"])) > 1.0

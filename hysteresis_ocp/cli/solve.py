@@ -145,6 +145,9 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
                               f"--window {args.window}")
     check_frequency(args.freq, cfg.rig.sample_rate_Hz)
     indirect = args.method == "indirect"
+    if args.method is not None and args.method not in DIRECT and not indirect:
+        raise InputError(f"--method {args.method}: hocp solve runs the direct methods "
+                         f"({', '.join(sorted(DIRECT))}) and indirect")
     if args.method in DIRECT:
         cfg = override_config(cfg, [f"ocp.method={args.method}"], "--method")
     route = args.input or ("field" if indirect else cfg.ocp.input)
@@ -194,7 +197,8 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
     failed = "did not succeed" if indirect else "did not converge"   # indirect: or left a bound
     # the nominal measured output (the hybrid's perturbation is taken about it); NaN
     # for a solve that did not converge, whose input is not used
-    y_meas_nominal = (problem.predicted_measurement(r) if r.success
+    # the nominal a hybrid feeds back about, of a usable solve only (as the sweep's)
+    y_meas_nominal = (problem.predicted_measurement(r) if r.usable
                       else np.full(r.t.size, np.nan))
     with folder as d:
         columns = r.columns(y_meas_nominal)

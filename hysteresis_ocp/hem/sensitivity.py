@@ -58,7 +58,7 @@ class HistorySensitivity:
 
     @cached_property
     def step_function(self) -> ca.Function:
-        """(x, H) -> (x', [M; a; b; mx; mH_kernels]) for one step of dt."""
+        """(x, H) -> (x', [M; a; b; mx; mH]) for one step of dt (see :class:`Run`)."""
         hem, x, H = self.hem, *self._symbols()
         w = ca.DM(hem.weights)
         x1, M1, a, b, dMdx, dMdH = kernel_partials(x, H + hem.HI, hem.Hc, self.dt, hem.kernel)

@@ -90,11 +90,12 @@ class Condensed(MultipleShooting):
     label = "condensed multiple shooting"
 
     def __init__(self, problem: TrackingProblem, scale_like: "MultipleShooting | None" = None,
-                 rms_in_nlp: bool = False, block_samples: int | None = None):
-        """``block_samples``: fractions become variables again every that many samples
-        (default ``ocp.condensing_block_samples``; None: never, one block)."""
+                 rms_in_nlp: bool = False, block_samples: int | None | str = "config"):
+        """``block_samples``: fractions become variables again every that many samples;
+        None: never (one block); "config" (default): ``ocp.condensing_block_samples``."""
         act = problem.actuator
-        K = act.cfg.ocp.condensing_block_samples if block_samples is None else block_samples
+        K = act.cfg.ocp.condensing_block_samples if block_samples == "config" else block_samples
+        self._block_samples = K
         N, m = problem.N, act.substeps
         K = N if K is None or K >= N else int(K)
         starts = list(range(0, N, K))
@@ -106,6 +107,9 @@ class Condensed(MultipleShooting):
         super().__init__(problem, scale_like, rms_in_nlp)
 
     # --- hooks of MultipleShooting ------------------------------------------------------
+    def _rebuild_options(self) -> dict:
+        return {"block_samples": self._block_samples}
+
     def _shooting_layout(self) -> Layout:
         return Layout(0, self.act.layout.n_z)
 

@@ -128,6 +128,11 @@ class MultipleShooting:
         m = self.m
         return ["M"] * m + ["H"] * (m - 1) + ["u"] if self.field_route else ["H", "M"] * m
 
+    def _rebuild_options(self) -> dict:
+        """The constructor options (beyond problem, scale_like, rms_in_nlp) that a
+        transcription of the same shape needs (the rms bound's re-solve)."""
+        return {}
+
     def _extra_variables(self) -> int:
         """How many NLP variables follow the stages' (none here)."""
         return 0
@@ -560,7 +565,7 @@ class MultipleShooting:
         if p.current_rms is None or self.rms_in_nlp or p.keeps_rms_current(i, rtol=0.0):
             return result
         # above the rms bound without it: again from here, with it
-        bounded = type(self)(p, scale_like=self, rms_in_nlp=True)
+        bounded = type(self)(p, scale_like=self, rms_in_nlp=True, **self._rebuild_options())
         again = bounded.solve(result, output_gain, hessian)
         return replace(again, build_s=self.build_s + bounded.build_s,
                        solve_s=solve_s + again.solve_s,
@@ -581,8 +586,9 @@ def _interrupts():
     callbacks raise and stops with NonIpopt_Exception_Thrown); only in the main thread,
     where Python delivers signals."""
     hit: list[int] = []
-    if threading.current_thread() is not threading.main_thread():
-        yield hit
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is signal.SIG_IGN):
+        yield hit        # a process that ignores SIGINT (hocp run's workers) keeps doing so
         return
     previous = signal.getsignal(signal.SIGINT)
 

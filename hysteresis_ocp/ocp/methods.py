@@ -13,7 +13,9 @@ continuation (``ocp.continuation``) wrap any of them.
 ``indirect``   the paper's adjoint method with L-BFGS-B on the field, a reference
 =============  ==========================================================================
 
-A new method is a module with such a class and one :func:`register` call.
+A new method is a module with such a class and one :func:`register` call: then
+:func:`transcribe` (a direct one) and ``hocp solve --method`` find it by name; the YAML
+key ``ocp.method`` takes the built-in direct methods.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ DIRECT: set[str] = set()     # the methods that transcribe for IPOPT (warm start
 
 
 def register(name: str, cls: type, direct: bool = False) -> None:
-    """Make ``cls`` available as method ``name`` (``--method``, ``ocp.method``)."""
+    """Make ``cls`` available as method ``name`` (``transcribe``, ``hocp solve --method``)."""
     METHODS[name] = cls
     if direct:
         DIRECT.add(name)

@@ -210,11 +210,11 @@ def tracking_problem(cfg: ActuatorConfig, freq: float, amplitude: float | None =
     rating = cfg.coil.current_rating_A_rms
     peak = o.current_peak_A or math.sqrt(2) * rating
     C_out = act.C_y if o.output == "displacement" else act.C_meas
-    bound = act.amplitude_bound(freq, C_out, peak)
+    bound = act.amplitude_bound(C_out, peak)
     if float(np.max(np.abs(reference))) > bound:
         raise InputError(f"amplitude {asked * 1e6:.4g} um: beyond what {cfg.name} can reach "
-                         f"at {freq:g} Hz with currents within {peak:.3g} A (its {o.output} "
-                         f"moves at most {bound * 1e6:.3g} um there)")
+                         f"with currents within {peak:.3g} A (its {o.output} moves at most "
+                         f"{bound * 1e6:.3g} um from rest)")
     lead = int(round(o.reference.lead_in_s / act.dt))
     return TrackingProblem(
         actuator=act, prepared=prepare(act), reference=np.asarray(reference, float),

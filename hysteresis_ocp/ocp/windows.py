@@ -49,8 +49,10 @@ def solve_in_windows(problem: TrackingProblem, samples: int, overlap: int,
     u, S, windows = [], [state[:, None]], []
     status, success = "Solve_Succeeded", True
     bounds = window_bounds(p.N, samples, overlap)
+    label = f"{act.cfg.ocp.method} multiple shooting"
     for j, (start, end, kept) in enumerate(bounds):
-        r = transcribe(p.window(start, end, state)).solve()
+        ms = transcribe(p.window(start, end, state))
+        r, label = ms.solve(), ms.label
         windows.append({"start": start, "end": end, "kept": kept, "status": r.status,
                         "iterations": r.iterations, "build_s": r.build_s, "solve_s": r.solve_s,
                         "hessian_phases": r.stats["hessian_phases"]})
@@ -84,7 +86,7 @@ def solve_in_windows(problem: TrackingProblem, samples: int, overlap: int,
         cost=cost, build_s=sum(w["build_s"] for w in windows),
         solve_s=sum(w["solve_s"] for w in windows), percent_rms_error=error,
         reference_achieved=success and error <= act.cfg.ocp.acceptable_error_percent,
-        method=f"{act.cfg.ocp.method} multiple shooting (IPOPT, {act.cfg.ocp.hessian} Hessian) in "
+        method=f"{label} (IPOPT, {act.cfg.ocp.hessian} Hessian) in "
                f"{len(bounds)} windows of {samples} kept + {overlap} overlap samples, "
                "voltage input",
         stats={"windows": windows})

@@ -28,7 +28,7 @@ from ..config.schema import ActuatorConfig
 from . import chain
 from .coil import CoilModel, CoilParameters
 from .material import build_hem
-from .structure import (ForceParameters, StateSpace, foh_discretize, foh_step,
+from .structure import (ForceParameters, foh_discretize, foh_step, impulse_l1_bound,
                         magnetostrictive_force, static_state, structure_state_space)
 
 OUTPUTS = ("V_dac", "V_amp", "i", "H", "M", "y", "y_meas", "i_meas", "coil_residual")
@@ -246,14 +246,15 @@ class Actuator:
         z_new = foh_step(ca.DM(self.Phi), ca.DM(self.G0), ca.DM(self.G1), z, F, F_new)
         return ca.vertcat(i_new, lam_new, M_new, v_end, x_new, z_new)
 
-    def amplitude_bound(self, freq: float, C_out: np.ndarray, current_peak: float) -> float:
-        """An upper bound on the amplitude (m) of a sine of ``freq`` (Hz) that the output
-        ``C_out`` (a row on the structure and sensor states) can follow with currents
-        within +-``current_peak`` (A): the force stays between its values at the model's
+    def amplitude_bound(self, C_out: np.ndarray, current_peak: float) -> float:
+        """An upper bound on how far (m) the output ``C_out`` (a row on the structure and
+        sensor states) can move from rest with currents within +-``current_peak`` (A),
+        for any drive and horizon: the force stays between its values at the model's
         extreme magnetizations (every kernel positive at the largest field, negative at
-        the smallest), a periodic force of that range has a fundamental of at most
-        (2/pi) times it (a square wave's), and the structure passes it with its gain at
-        ``freq``. A reference above it cannot be reached; one below may still not be."""
+        the smallest), so the output's change is at most that force range times the L1
+        norm of the structure's impulse response, bounded by
+        ``structure.impulse_l1_bound``. A reference beyond it cannot be reached; one
+        within it may still not be."""
         H = np.array([float(self.coil.field(-current_peak)), float(self.coil.field(current_peak))])
         window = self.cfg.material.grid.field_window_A_per_m
         if window is not None:
@@ -266,8 +267,7 @@ class Actuator:
             vertex = p.M_ref_A_per_m - p.a1_N_per_A_m / (2 * p.a2_N_m2_per_A2)
             M += [vertex] if M_lo < vertex < M_hi else []
         F = [float(magnetostrictive_force(m, p)) for m in M]
-        G = StateSpace(self.mech.A, self.mech.B, np.atleast_2d(C_out)).frequency_response(freq)
-        return float(abs(G[0]) * 2 / np.pi * (max(F) - min(F)))
+        return float(impulse_l1_bound(self.mech, C_out) * (max(F) - min(F)))
 
     def displacement(self, s):
         """True tip displacement of a state (m)."""

@@ -151,6 +151,20 @@ def first_mode_Hz(ss: StateSpace) -> float:
     return float(np.min(np.abs(osc)) / (2 * np.pi)) if osc.size else float("nan")
 
 
+def impulse_l1_bound(ss: StateSpace, C: np.ndarray) -> float:
+    """An upper bound on the L1 norm of the impulse response C e^(A t) B (per unit input,
+    for example m per N s): the largest change of the output C x that an input bounded by
+    one unit can cause from rest, over any time. With A = V diag(lam) V^-1 the response is
+    sum_i r_i e^(lam_i t), r_i = (C V)_i (V^-1 B)_i, whose L1 norm is at most
+    sum_i |r_i| / |Re lam_i| (the triangle inequality). Infinite (no bound) for a system
+    that is not asymptotically stable or not diagonalizable to working precision."""
+    lam, V = np.linalg.eig(ss.A)
+    if not np.all(lam.real < 0) or np.linalg.cond(V) > 1e12:
+        return float("inf")
+    r = (np.atleast_2d(C) @ V).ravel() * np.linalg.solve(V, ss.B).ravel()
+    return float(np.sum(np.abs(r) / -lam.real))
+
+
 def foh_discretize(ss: StateSpace, dt: float):
     """Exact discretization for an input linear between samples (first-order hold).
 
