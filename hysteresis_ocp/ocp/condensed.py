@@ -103,7 +103,7 @@ class Condensed(MultipleShooting):
         self.block_starts = starts                                     # in samples
         self.sens = HistorySensitivity(act.hem, act.h)
         self.n_hem = act.hem.n
-        self._keep = np.r_[0:4, act.layout.z.start:act.layout.size]
+        self._keep = act.layout.without_fractions
         super().__init__(problem, scale_like, rms_in_nlp)
 
     # --- hooks of MultipleShooting ------------------------------------------------------
@@ -126,11 +126,10 @@ class Condensed(MultipleShooting):
         s = ca.SX.sym("s", self.ns)
         u, H, M = ca.SX.sym("u"), ca.SX.sym("H", self.m), ca.SX.sym("M", self.m)
         L = act.layout
-        s_full = ca.vertcat(s[:4], ca.DM.zeros(self.n_hem), s[4:])
-        s_next, res = full(s_full, u, H, M)
+        s_next, res = full(L.with_fractions(s, ca.DM.zeros(self.n_hem)), u, H, M)
         kinds = super()._residual_kinds()
         keep = [j for j, k in enumerate(kinds) if k != "M"]
-        out = ca.vertcat(s_next[:4], s_next[L.z])
+        out = s_next[self._keep.tolist()]
         f = ca.Function("ms_step_condensed", [s, u, H, M], [out, res[keep]])
         return f
 

@@ -76,7 +76,7 @@ class Indirect:
         self.m, self.ns = act.substeps, act.layout.size
         self.sens = HistorySensitivity(act.hem, act.h)
         L = act.layout
-        self._keep = np.r_[0:4, L.z.start:L.size]
+        self._keep = L.without_fractions
         self._forward, self._reverse = self._sweep_functions()
         self.J_scale = problem.cost_scale
         self.build_s = time.perf_counter() - t0
@@ -90,7 +90,7 @@ class Indirect:
         act, L, m = self.act, self.act.layout, self.m
         s0 = ca.SX.sym("s", self._keep.size)
         H, M = ca.SX.sym("H", m), ca.SX.sym("M", m)
-        s = ca.vertcat(s0[:4], ca.DM.zeros(act.hem.n), s0[4:])
+        s = L.with_fractions(s0, ca.DM.zeros(act.hem.n))
         v_coil = 0
         for j in range(m):
             s, _ = act.substep_given_current(s, H[j], M[j])

@@ -73,6 +73,15 @@ class Layout:
     def size(self) -> int:
         return 4 + self.n_hem + self.n_z
 
+    @property
+    def without_fractions(self) -> np.ndarray:
+        """Indices of the state without the HEM fractions (the condensed methods' state)."""
+        return np.r_[0:self.x.start, self.z]
+
+    def with_fractions(self, s, x):
+        """The full state (CasADi) from a state without fractions ``s`` and fractions ``x``."""
+        return ca.vertcat(s[:self.x.start], x, s[self.x.start:])
+
 
 @dataclass
 class SimulationResult:
