@@ -51,3 +51,10 @@ def test_errors_is_a_leaf_and_the_hem_loads_no_config_or_plant():
             "m.startswith(('hysteresis_ocp.config', 'hysteresis_ocp.plant'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_no_object_is_built_behind_its_constructor():
+    """Every object of the package goes through its class's own __init__."""
+    offenders = [str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
+                 if "__new__(" in p.read_text()]
+    assert offenders == []

@@ -73,17 +73,12 @@ class HEM:
         keep = near(up) | near(down)
         frozen = ~keep
         w = self.weights
-        out = object.__new__(HEM)
-        out.kernel = self.kernel
-        out.Hc, out.HI, out.weights = ca.DM(Hc[keep]), ca.DM(HI[keep]), w[keep]
-        out.n = int(keep.sum())
         # frozen kernels: the magnetization without thermal terms, M(H) = M(0) + H / eta
         plain = replace(self.kernel, thermal_average=False)
         at_zero = local_magnetization(ca.DM(x[frozen]), ca.DM(HI[frozen]), ca.DM(Hc[frozen]), plain)
-        out.frozen_weight = self.frozen_weight + float(w[frozen].sum())
-        out.frozen_offset = self.frozen_offset + float(ca.dot(ca.DM(w[frozen]), at_zero))
-        out.kept = keep
-        return out
+        return RestrictedHEM(self.kernel, Hc[keep], HI[keep], w[keep],
+                             self.frozen_weight + float(w[frozen].sum()),
+                             self.frozen_offset + float(ca.dot(ca.DM(w[frozen]), at_zero)), keep)
 
     def _frozen(self, H):
         return self.frozen_weight * H / self.kernel.eta + self.frozen_offset
@@ -193,6 +188,22 @@ class HEM:
         step = ca.Function("hem_step_active", [x, H, dt, Zf, Zs], [xs, M],
                            ["x", "H", "dt", "Zf", "Zs"], ["x_next", "M"])
         return Accumulator(compile_function(step))
+
+
+class RestrictedHEM(HEM):
+    """A HEM on the kernels of another that can switch in a field window (what
+    :meth:`HEM.restrict` returns): their coercive and interaction fields (field units)
+    and weights, the frozen kernels' share of the magnetization (``frozen_weight`` H /
+    eta + ``frozen_offset``) and the mask ``kept`` of the kernels kept from the full grid."""
+
+    def __init__(self, kernel: KernelParameters, Hc, HI, weights, frozen_weight: float,
+                 frozen_offset: float, kept: np.ndarray):
+        self.kernel = kernel
+        self.Hc, self.HI = ca.DM(np.asarray(Hc, float)), ca.DM(np.asarray(HI, float))
+        self.weights = np.asarray(weights, float)
+        self.n = int(self.weights.size)
+        self.frozen_weight, self.frozen_offset = float(frozen_weight), float(frozen_offset)
+        self.kept = kept
 
 
 def _column(v):
