@@ -65,24 +65,39 @@ def solution(path: Path, t, reference, y, label: str, u, i, title: str) -> None:
 
 def tracking_grid(path: Path, panels, labels: dict, title: str, window: float | None = None) -> None:
     """Per panel (title, {controller: table}, y column): reference and each controller's
-    displacement above, its tracking error below (Figures 9 and 10). ``window``: show
-    only the last so many seconds."""
-    fig, ax = subplots(2, len(panels), figsize=(3.6 * len(panels) + 1, 5.5), squeeze=False)
+    displacement on top, then the tracking errors (um) on two axes of their own, the
+    feedback-only controllers' and those that play an optimal input, so that each is
+    readable (Figures 9 and 10); one legend above the panels. ``window``: show only the
+    last so many seconds."""
+    from ..control.controllers import CONTROLLERS
+
+    groups = [[c for c in labels if not CONTROLLERS[c].feedforward],
+              [c for c in labels if CONTROLLERS[c].feedforward]]
+    groups = [g for g in groups if g]
+    rows = 1 + len(groups)
+    fig, ax = subplots(rows, len(panels), figsize=(3.6 * len(panels) + 1, 2.2 + 2.0 * rows),
+                       squeeze=False, sharex="col")
+    colors = {c: f"C{k}" for k, c in enumerate(labels)}
     for j, (name, tables, y_col) in enumerate(panels):
         for k, (ctl, tab) in enumerate(tables.items()):
             t, r, y = tab["t_s"], tab["r_m"], tab[y_col]
             keep = t >= (t[-1] - window if window else 0.0)
             if k == 0:
                 ax[0, j].plot(t[keep] * 1e3, r[keep] * 1e6, "k--", lw=1, label="reference")
-            ax[0, j].plot(t[keep] * 1e3, y[keep] * 1e6, lw=1, label=labels[ctl])
-            ax[1, j].plot(t[keep] * 1e3, (y[keep] - r[keep]) * 1e6, lw=1, label=labels[ctl])
+            ax[0, j].plot(t[keep] * 1e3, y[keep] * 1e6, lw=1, color=colors[ctl], label=labels[ctl])
+            row = 1 + next(g for g, members in enumerate(groups) if ctl in members)
+            ax[row, j].plot(t[keep] * 1e3, (y[keep] - r[keep]) * 1e6, lw=1, color=colors[ctl])
         ax[0, j].set(title=name, ylabel="displacement (µm)")
-        ax[1, j].set(xlabel="time (ms)", ylabel="error (µm)")
+        for g in range(len(groups)):
+            ax[1 + g, j].set_ylabel("error (µm)")
+        ax[-1, j].set_xlabel("time (ms)")
         for a in ax[:, j]:
             a.grid(alpha=0.3)
-    ax[0, 0].legend(fontsize=7)
+    handles, names = ax[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper center", ncol=len(names), fontsize=8,
+               frameon=False, bbox_to_anchor=(0.5, 0.955))
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
     fig.savefig(path, dpi=110)
 
 
