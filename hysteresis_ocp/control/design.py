@@ -103,7 +103,7 @@ class Margins:
 
     gain_margin: float             # 1/|L| at the phase crossover (inf if none)
     phase_crossover_Hz: float
-    phase_margin_deg: float        # angle of L from -1 at the gain crossover (inf if none)
+    phase_margin_deg: float        # 180 deg + arg L at the gain crossover, signed (inf if none)
     gain_crossover_Hz: float
     bandwidth_Hz: float            # first f with |T| 3 dB below |T(f[0])|
     peak_closed_loop_dB: float     # max |T| in dB
@@ -134,13 +134,13 @@ def margins(f: np.ndarray, L: np.ndarray, stable: bool | None = None) -> Margins
             g = 1 / np.interp(np.log(fc), np.log(f), mag)
             if g < gm:
                 gm, f_pc = g, fc
-    # phase margin: at each gain crossover the angle between L and -1 (0..180 deg, the
-    # phase change that would put L on -1); the smallest one
+    # phase margin: at each gain crossover 180 deg plus the phase of L, in (-180, 180]
+    # (negative: L passes below -1, the loop is unstable there); the one nearest zero
     pm, f_gc = np.inf, np.nan
     for k, fc in _crossings(f, np.log(mag)):
         ph = np.interp(np.log(fc), np.log(f), phase)
-        p = abs(np.degrees((ph + np.pi + np.pi) % (2 * np.pi) - np.pi))
-        if p < pm:
+        p = float(np.degrees((ph + np.pi + np.pi) % (2 * np.pi) - np.pi))
+        if abs(p) < abs(pm):
             pm, f_gc = p, fc
     T = L / (1 + L)
     return Margins(float(gm), f_pc, float(pm), f_gc, bandwidth(f, T),
