@@ -103,13 +103,19 @@ def tracking_grid(path: Path, panels, labels: dict, title: str, window: float | 
 
 def currents(path: Path, panels, labels: dict, title: str) -> None:
     """Per panel (title, {controller: table}): the coil current of each controller (Figure 11)."""
-    fig, ax = subplots(1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False)
+    fig, ax = subplots(1, len(panels), figsize=(5 * len(panels), 4.2), squeeze=False)
+    # wide to narrow and solid to dotted, so that coinciding traces all stay visible
+    styles = [("-", 2.6), ("--", 1.6), (":", 1.2), ("-.", 1.0)]
     for j, (name, tables) in enumerate(panels):
-        for ctl, tab in tables.items():
-            ax[0, j].plot(tab["t_s"] * 1e3, tab["i_A"], lw=1, label=labels[ctl])
+        for k, (ctl, tab) in enumerate(tables.items()):
+            ls, lw = styles[k % len(styles)]
+            ax[0, j].plot(tab["t_s"] * 1e3, tab["i_A"], ls=ls, lw=lw, color=f"C{k}",
+                          label=labels[ctl])
         ax[0, j].set(title=name, xlabel="time (ms)", ylabel="current (A)")
         ax[0, j].grid(alpha=0.3)
-    ax[0, 0].legend(fontsize=7)
+    handles, names = ax[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper center", ncol=len(names), fontsize=8,
+               frameon=False, bbox_to_anchor=(0.5, 0.93))     # above the panels
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
     fig.savefig(path, dpi=110)
