@@ -17,18 +17,25 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
 class FigureWorker:
     """Draws figures in a child process that imports matplotlib while the parent works.
 
-    Made at the start of a command (before it starts threads), the child loads
-    matplotlib on the other core and waits; ``draw(fn, *args)`` sends it a module-level
-    drawing function and its arguments (pickled), ``close()`` waits until it has drawn
-    everything and says whether it succeeded. Without ``os.fork`` (or with
-    ``HOCP_FIGURES=inline``) the figures are drawn in this process instead.
+    Started (``start()``, or at once with ``start=True``) before a command's long work
+    and before it starts threads, the child loads matplotlib on the other core and waits;
+    ``draw(fn, *args)`` sends it a module-level drawing function and its arguments
+    (pickled), ``close()`` waits until it has drawn everything and says whether it
+    succeeded. Not started, without ``os.fork`` or with ``HOCP_FIGURES=inline``, the
+    figures are drawn in this process instead.
     """
 
-    def __init__(self):
+    def __init__(self, start: bool = True):
+        self._pid, self._pipe, self._failed = None, None, False
+        if start:
+            self.start()
+
+    def start(self) -> None:
+        """Fork the child (once)."""
         import os
 
-        self._pid, self._pipe = None, None
-        if not hasattr(os, "fork") or os.environ.get("HOCP_FIGURES") == "inline":
+        if self._pid is not None or not hasattr(os, "fork") or \
+                os.environ.get("HOCP_FIGURES") == "inline":
             return
         r, w = os.pipe()
         pid = os.fork()

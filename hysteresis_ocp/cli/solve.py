@@ -131,7 +131,7 @@ def ipopt_progress(quiet: bool):
 
 def run(args) -> int:
     t_start = time.perf_counter()
-    figures = FigureWorker()       # matplotlib loads in a child while the solve runs
+    figures = FigureWorker(start=False)   # started once the arguments are checked
     try:
         return _run(args, t_start, figures)
     finally:
@@ -163,6 +163,7 @@ def _run(args, t_start: float, figures: FigureWorker) -> int:
         raise InputError(f"--periods {args.periods:g}: must be > 0")
     folder = io.ResultFolder(args.out or default_folder(args), args.force)
     amplitude = None if args.amplitude is None else args.amplitude * 1e-6
+    figures.start()       # matplotlib loads in a child while the solve runs
 
     say = print           # replaced by ipopt_progress's writer while the IPOPT bar may show
 

@@ -155,25 +155,46 @@ def kernel_partials(x, He, Hc, dt, p: KernelParameters):
     kernel. Modes other than rate_dependent: the relay's partials are taken as those of
     a frozen kernel (it is not differentiable at its switching fields)."""
     if p.mode != "rate_dependent":
-        x_new = x if p.mode == "reversible" else relaxed_fraction(x, He, Hc)
+        x_new, M_new = _update(x, He, Hc, dt, p, slope=False)
         zero = 0 * He
-        return (x_new, _magnetization(x_new, He, p, None), 1 + zero, zero,
-                2 * p.M_R + zero, 1 / p.eta + zero)
+        return x_new, M_new, 1 + zero, zero, 2 * p.M_R + zero, 1 / p.eta + zero
+    k = _step(x, He, Hc, dt, p, derivatives=True)
+    if not p.thermal_average:
+        return k.x, k.M, k.decay, k.dx, 2 * p.M_R + 0 * He, 1 / p.eta + 0 * He
+    t = p.thermal_scale
+    return (k.x, k.M, k.decay, k.dx, 2 * p.M_R + t * (k.g[0] + k.g[1]),
+            1 / p.eta + t * (k.x * k.dg[0] - (1 - k.x) * k.dg[1]))
+
+
+@dataclass
+class _Step:
+    """What one rate-dependent kernel step forms: the fraction and magnetization after
+    it, 1/erfcx of both arguments, the decay and (with derivatives) d(1/erfcx)/dHe and
+    dx'/dHe at fixed x."""
+
+    x: object
+    M: object
+    g: tuple
+    decay: object
+    dg: tuple | None = None
+    dx: object = None
+
+
+def _step(x, He, Hc, dt, p: KernelParameters, derivatives: bool) -> _Step:
     (s1, a1, q1, d1), (s2, a2, q2, d2) = _parts_and_slopes(He, Hc, p)
-    g = (a1 / q1, a2 / q2)
-    x_eq = sigmoid(s1 - s2 + ca.log(q1 / q2))
+    g = (a1 / q1, a2 / q2)                       # 1/erfcx(z1), 1/erfcx(z2)
+    x_eq = sigmoid(s1 - s2 + ca.log(q1 / q2))    # p(-+)/(p(+-) + p(-+)), stable
     c = p.rate_prefactor * dt
     decay = ca.exp(-c * (g[0] + g[1]))
     x_new = x_eq + (x - x_eq) * decay
     M_new = _magnetization(x_new, He, p, g)
+    if not derivatives:
+        return _Step(x_new, M_new, g, decay)
+    # dg/dHe = -g d(log erfcx)/dz dz/dHe with dz1/dHe = -a, dz2/dHe = a
     dg = (p.a * g[0] * d1, -p.a * g[1] * d2)
-    dx_eq = -p.a * x_eq * (1 - x_eq) * (d1 + d2)
-    dx_dH = dx_eq * (1 - decay) - (x - x_eq) * c * (dg[0] + dg[1]) * decay
-    if not p.thermal_average:
-        return x_new, M_new, decay, dx_dH, 2 * p.M_R + 0 * He, 1 / p.eta + 0 * He
-    t = p.thermal_scale
-    return (x_new, M_new, decay, dx_dH, 2 * p.M_R + t * (g[0] + g[1]),
-            1 / p.eta + t * (x_new * dg[0] - (1 - x_new) * dg[1]))
+    dx_eq = -p.a * x_eq * (1 - x_eq) * (d1 + d2)          # x_eq = g2 / (g1 + g2)
+    dx_new = dx_eq * (1 - decay) - (x - x_eq) * c * (dg[0] + dg[1]) * decay
+    return _Step(x_new, M_new, g, decay, dg, dx_new)
 
 
 def _update(x, He, Hc, dt, p: KernelParameters, slope: bool):
@@ -182,25 +203,15 @@ def _update(x, He, Hc, dt, p: KernelParameters, slope: bool):
         x_new = x if p.mode == "reversible" else relaxed_fraction(x, He, Hc)
         out = (x_new, _magnetization(x_new, He, p, None))
         return (*out, 1 / p.eta + 0 * He) if slope else out
-    (s1, a1, q1, d1), (s2, a2, q2, d2) = _parts_and_slopes(He, Hc, p)
-    g = (a1 / q1, a2 / q2)                       # 1/erfcx(z1), 1/erfcx(z2)
-    x_eq = sigmoid(s1 - s2 + ca.log(q1 / q2))    # p(-+)/(p(+-) + p(-+)), stable
-    c = p.rate_prefactor * dt
-    decay = ca.exp(-c * (g[0] + g[1]))
-    x_new = x_eq + (x - x_eq) * decay
-    M_new = _magnetization(x_new, He, p, g)
+    k = _step(x, He, Hc, dt, p, derivatives=slope)
     if not slope:
-        return x_new, M_new
-    # dg/dHe = -g d(log erfcx)/dz dz/dHe with dz1/dHe = -a, dz2/dHe = a
-    dg = (p.a * g[0] * d1, -p.a * g[1] * d2)
-    dx_eq = -p.a * x_eq * (1 - x_eq) * (d1 + d2)          # x_eq = g2 / (g1 + g2)
-    dx_new = dx_eq * (1 - decay) - (x - x_eq) * c * (dg[0] + dg[1]) * decay
+        return k.x, k.M
     if not p.thermal_average:
-        return x_new, M_new, 1 / p.eta + 2 * p.M_R * dx_new
+        return k.x, k.M, 1 / p.eta + 2 * p.M_R * k.dx
     t = p.thermal_scale
-    dM = (1 / p.eta + dx_new * (2 * p.M_R + t * (g[0] + g[1]))
-          + t * (x_new * dg[0] - (1 - x_new) * dg[1]))
-    return x_new, M_new, dM
+    dM = (1 / p.eta + k.dx * (2 * p.M_R + t * (k.g[0] + k.g[1]))
+          + t * (k.x * k.dg[0] - (1 - k.x) * k.dg[1]))
+    return k.x, k.M, dM
 
 
 def _inverse_erfcx(He, Hc, p: KernelParameters):

@@ -81,7 +81,13 @@ class HEM:
                              self.frozen_offset + float(ca.dot(ca.DM(w[frozen]), at_zero)), keep)
 
     def _frozen(self, H):
+        """The frozen kernels' share of M at field H (see :meth:`restrict`)."""
         return self.frozen_weight * H / self.kernel.eta + self.frozen_offset
+
+    @property
+    def _frozen_slope(self) -> float:
+        """d/dH of :meth:`_frozen`."""
+        return self.frozen_weight / self.kernel.eta
 
     # --- expressions (one source for simulator, optimizer and fit) -------------------
     def step(self, x, H, dt):
@@ -121,7 +127,7 @@ class HEM:
             xs, Ms, dMs = self.kernel_function.map(n)(ca.reshape(x, 1, n), ca.repmat(H, 1, n),
                                                       HI, Hc, ca.repmat(dt, 1, n))
         return (ca.reshape(xs, n, 1), ca.mtimes(Ms, w) + self._frozen(H),
-                ca.mtimes(dMs, w) + self.frozen_weight / self.kernel.eta)
+                ca.mtimes(dMs, w) + self._frozen_slope)
 
     def _active_grid(self, slope: bool) -> ca.Function:
         """``active.active_grid_function`` of this grid, built once per HEM."""

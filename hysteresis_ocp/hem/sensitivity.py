@@ -63,7 +63,7 @@ class HistorySensitivity:
         w = ca.DM(hem.weights)
         x1, M1, a, b, dMdx, dMdH = kernel_partials(x, H + hem.HI, hem.Hc, self.dt, hem.kernel)
         M = ca.dot(w, M1) + hem._frozen(H)
-        mH = ca.dot(w, dMdx * b + dMdH) + hem.frozen_weight / hem.kernel.eta
+        mH = ca.dot(w, dMdx * b + dMdH) + hem._frozen_slope
         f = ca.Function("hem_sens_step", [x, H], [x1, ca.vertcat(M, a, b, w * dMdx * a, mH)])
         return compile_function(f) if self.compiled else f
 

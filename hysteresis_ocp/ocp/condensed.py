@@ -228,7 +228,13 @@ class Condensed(MultipleShooting):
         return self._jac_pattern.values(np.concatenate(vals))
 
     def _coupling_hessian(self, w, lam):
-        """Upper triangle (in w's order) of the second derivatives of lam' g."""
+        """Upper triangle (in w's order) of the second derivatives of lam' g (its callback
+        built once: the exact solver and a cold exact solve share it)."""
+        if not hasattr(self, "_cb_hess"):
+            self._cb_hess = self._coupling_hessian_function(w.numel())
+        return self._cb_hess(w, lam)
+
+    def _coupling_hessian_function(self, nw: int) -> "_NumpyFunction":
         idx, n, B = self._index, self.n_hem, len(self.blocks)
         T = idx["H"].size
         rows, cols = [], []
@@ -244,7 +250,7 @@ class Condensed(MultipleShooting):
         r, c = np.concatenate(rows), np.concatenate(cols)
         # upper triangle in w's order: H before X in w, so X-H pairs are (H, X)
         lo, hi = np.minimum(r, c), np.maximum(r, c)
-        pattern = _Pattern(w.numel(), w.numel(), lo, hi)
+        pattern = _Pattern(nw, nw, lo, hi)
 
         def values(wv, lam_v):
             Ms = self._Ms
@@ -260,10 +266,8 @@ class Condensed(MultipleShooting):
                     out += [HX.ravel() * FIELD_SCALE, hXX]
             return pattern.values(np.concatenate(out))
 
-        cb = _NumpyFunction("hem_coupling_hess", [w.numel(), T + idx["X"].size],
-                            pattern.sparsity, values)
-        self._callbacks.append(cb)
-        return cb(w, lam)
+        return _NumpyFunction("hem_coupling_hess", [nw, T + idx["X"].size],
+                              pattern.sparsity, values)
 
     # --- results --------------------------------------------------------------------------
     def _full_states(self, S, x):
