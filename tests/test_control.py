@@ -527,3 +527,15 @@ def test_a_registered_controller_is_found_by_name_everywhere():
         ExperimentSpec.model_validate({"name": "t", "design": "a", "plant": "b",
                                        "controllers": ["feedforward_pi"],
                                        "cases": [{"frequency_Hz": 100}]})
+
+
+def test_preview_window_reads_ahead_and_holds_past_the_end():
+    from hysteresis_ocp.control.closed_loop import preview_window
+    y = np.arange(6.0)                       # y*_0..y*_5: five samples
+    W = preview_window(y, 3)
+    assert W.shape == (3, 5)
+    for k in range(5):
+        assert list(W[:, k]) == [min(k + j, 5) for j in (1, 2, 3)]
+    online = preview_window(y, 3, online=True)
+    assert np.array_equal(online, np.tile(y[1:], (3, 1)))
+    assert np.array_equal(preview_window(y, 1), y[None, 1:])

@@ -110,15 +110,17 @@ class ClosedLoop:
         design model (``law.model_of(design)``).
 
         w = [plant state; the controller's state (the PI's integral I_k, V); y_meas,k
-        relative to the remnant]; r, r_next: the output fed back about, y*_k and y*_k+1
-        (the reference, or the nominal measured output); gains = [K_P, K_I] in SI; y_off:
+        relative to the remnant]; r, r_next: the output fed back about, y*_k and
+        y*_k+1..y*_k+P (the reference, or the nominal measured output; P =
+        ``law.preview(model)``); gains = [K_P, K_I] in SI; y_off:
         the remnant the rig subtracts from its raw measurement (m); out = [u_k, e_k,
         flag_k (``Controller.command``), plant outputs at t_k+1 (raw, as
         ``Plant.outputs``)]."""
         ns = self.act.layout.size
         law = law or find_controller("pi")
         nc = law.state_size(model)
-        w, r, r_next = ca.MX.sym("w", ns + nc + 1), ca.MX.sym("r"), ca.MX.sym("r_next")
+        w, r = ca.MX.sym("w", ns + nc + 1), ca.MX.sym("r")
+        r_next = ca.MX.sym("r_next", law.preview(model))
         u_ff, gains = ca.MX.sym("u_ff"), ca.MX.sym("gains", 2)
         y_off, noise = ca.MX.sym("y_off"), ca.MX.sym("noise", 2)
         s, state, y_meas = w[:ns], w[ns:ns + nc], w[ns + nc]
@@ -151,7 +153,8 @@ class ClosedLoop:
 
     def run(self, reference, u_ff=None, gains: PIGains | None = None, controller: str | None = None,
             prepared: PreparedRig | None = None, noise=None,
-            y_nominal=None, design: Plant | None = None) -> ClosedLoopResult:
+            y_nominal=None, design: Plant | None = None,
+            online: bool = False) -> ClosedLoopResult:
         """Run a controller on the rig after the protocol.
 
         reference: r at t_0..t_n (m, n + 1 values, relative to the remnant, r_0 should
@@ -164,7 +167,11 @@ class ClosedLoop:
         (m, relative to the remnant; ``TrackingProblem.predicted_measurement`` of the
         optimal solution) about which the hybrid feeds back; None is the reference (PI
         takes none). design: the design model, for a controller that runs one inside
-        (``Controller.needs_model``: inverse_pi); it never sees the rig's state."""
+        (``Controller.needs_model``: inverse_pi); it never sees the rig's state.
+        online: the reference is revealed one sample ahead only: a controller that
+        previews P > 1 samples (``Controller.preview``) sees y*_k+1 held over the rest
+        of its window; otherwise it sees y*_k+1..y*_k+P (held at the last value past
+        the end)."""
         r = np.asarray(reference, float).ravel()
         n = r.size - 1
         if n < 1:
@@ -209,7 +216,8 @@ class ClosedLoop:
                              [y_meas0 - prep.y_meas_remnant]])
         tile = lambda v: np.tile(np.reshape(v, (-1, 1)), (1, n))  # noqa: E731
         W, Y = self.runner(law, model, model_key).run(
-            w0, target[:-1].reshape(1, -1), target[1:].reshape(1, -1), uff.reshape(1, -1),
+            w0, target[:-1].reshape(1, -1), preview_window(target, law.preview(model), online),
+            uff.reshape(1, -1),
             tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]), tile(prep.y_meas_remnant), noise)
         first = self.act.outputs_at(prep.state)
         first["y_meas"] = y_meas0
@@ -231,3 +239,13 @@ class ClosedLoop:
         if prep.magnetization is not None:
             return float(prep.magnetization["y_meas"][-1])
         return self.act.outputs_at(prep.state)["y_meas"]
+
+
+def preview_window(target: np.ndarray, width: int, online: bool = False) -> np.ndarray:
+    """(width, n) columns y*_k+1..y*_k+width for k = 0..n-1 of ``target`` (n + 1
+    values), held at the last value past the end; ``online``: y*_k+1 in every row."""
+    n = target.size - 1
+    if online:
+        return np.tile(target[1:], (width, 1))
+    index = np.minimum(np.arange(1, n + 1)[None, :] + np.arange(width)[:, None], n)
+    return target[index]

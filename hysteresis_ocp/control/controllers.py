@@ -79,14 +79,19 @@ class Controller:
         """The size of the controller's own state (the PI law's: its integral)."""
         return 1
 
+    def preview(self, model) -> int:
+        """How many samples ahead of t_k ``command`` reads the output fed back about
+        (``y_next`` = y*_k+1..y*_k+P, a column of P values; 1: one value, y*_k+1)."""
+        return 1
+
     def initial_state(self, model) -> np.ndarray:
         """The controller's state at the start of the drive."""
         return np.zeros(self.state_size(model))
 
     def command(self, y_star, y_next, y_meas, u_ff, state, gains: PIGains, dt: float, model):
         """One sample of the loop: (u_k, e_k, state_k+1, flag_k) as CasADi expressions,
-        from the output fed back about at t_k (``y_star``) and one sample ahead
-        (``y_next``), the measurement, the feedforward and the controller's state;
+        from the output fed back about at t_k (``y_star``) and ahead of it (``y_next``,
+        ``preview`` samples: y*_k+1..y*_k+P), the measurement, the feedforward and the controller's state;
         ``flag_k`` is 0, or 1 where the controller could not do what it computes (an
         inversion at a bound): the run counts those samples. Default: ``pi.loop_sample``
         with this controller's ``law``, never flagged."""
