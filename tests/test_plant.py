@@ -313,7 +313,8 @@ def test_a_run_is_bitwise_the_step_function_mapped_over_it():
     noise = act.noise(n)
     s0 = act.initial_state()
     res = act.simulate(u, s0=s0, noise=noise, keep_states=True)
-    S, Y = (np.array(v) for v in act.step_function.mapaccum(n)(s0, u[None, :], noise))
+    S, Y = (np.array(v) for v in act.step_function.mapaccum(n)(s0, u[None, :], noise,
+                                                                 np.zeros((1, n))))
     assert np.array_equal(res.states[:, 1:], S) and np.array_equal(res.state, S[:, -1])
     assert np.array_equal(res["y_meas"][1:], Y[OUTPUTS.index("y_meas")])
     assert np.array_equal(res["i"][1:], Y[OUTPUTS.index("i")])

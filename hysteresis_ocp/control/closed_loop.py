@@ -61,6 +61,9 @@ class ClosedLoopResult:
     # the plant's column names with units (``Plant.units``) and its drive's output
     units: dict = field(default_factory=dict, repr=False)
     drive_output: str = "drive"
+    # the disturbance inputs the run was given (``ClosedLoop.run(disturbance=)``), by
+    # name in ``signals``; empty: none given
+    disturbances: tuple = ()
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -77,14 +80,15 @@ class ClosedLoopResult:
         first ``lead_in`` samples, before the reference starts; r_m is NaN there), the
         measured and true displacement, the output fed back about and the error, the
         command, its feedforward part and the DAC voltage (held over each sample, NaN in
-        the last row), the drive and the field."""
+        the last row), the drive and the field; the disturbance inputs if the run was
+        given them (held over each sample)."""
         s, name = self.signals, self.units.get
         t = self.t - lead_in * (self.t[1] - self.t[0])
         return {"t_s": t, "r_m": np.where(t >= -1e-12, s["r"], np.nan),
                 "y_meas_m": s["y_meas"], "y_m": s["y"], "y_meas_nominal_m": s["y_meas_nominal"],
                 "e_m": s["e"], "u_V": s["u"], "u_ff_V": s["u_ff"], "V_dac_V": s["V_dac"],
                 name(self.drive_output, self.drive_output): s[self.drive_output],
-                name("H", "H"): s["H"]}
+                name("H", "H"): s["H"], **{k: s[k] for k in self.disturbances}}
 
     def percent_rms_error(self, measured: bool = True, start: int = 0) -> float:
         """Eq. (35) with the square root over t_start..t_n, on the measured (default) or
@@ -103,9 +107,12 @@ class ClosedLoop:
         self.dt = act.dt
         self._prepared: PreparedRig | None = None
         self._runners: dict[str, Accumulator] = {}
+        # (controller, design) -> (design, model, key): the design kept, so that its id
+        # names no other object while it is a key
+        self._models: dict[tuple, tuple] = {}
 
     def step_function(self, law: Controller | None = None, model=None) -> ca.Function:
-        """loop_step(w, r, r_next, u_ff, gains, y_off, noise) -> (w_next, out), with the
+        """loop_step(w, r, r_next, u_ff, gains, y_off, noise, d) -> (w_next, out), with the
         controller ``law`` (a :class:`Controller`; default PI) and what it needs of the
         design model (``law.model_of(design)``).
 
@@ -113,9 +120,10 @@ class ClosedLoop:
         relative to the remnant]; r, r_next: the output fed back about, y*_k and
         y*_k+1..y*_k+P (the reference, or the nominal measured output; P =
         ``law.preview(model)``); gains = [K_P, K_I] in SI; y_off:
-        the remnant the rig subtracts from its raw measurement (m); out = [u_k, e_k,
-        flag_k (``Controller.command``), plant outputs at t_k+1 (raw, as
-        ``Plant.outputs``)]."""
+        the remnant the rig subtracts from its raw measurement (m); d: the plant's
+        disturbance inputs over the sample (``Plant.disturbances``; the controller never
+        sees them); out = [u_k, e_k, flag_k (``Controller.command``), plant outputs at
+        t_k+1 (raw, as ``Plant.outputs``)]."""
         ns = self.act.layout.size
         law = law or find_controller("pi")
         nc = law.state_size(model)
@@ -123,15 +131,16 @@ class ClosedLoop:
         r_next = ca.MX.sym("r_next", law.preview(model))
         u_ff, gains = ca.MX.sym("u_ff"), ca.MX.sym("gains", 2)
         y_off, noise = ca.MX.sym("y_off"), ca.MX.sym("noise", 2)
+        d = ca.MX.sym("d", len(self.act.disturbances))
         s, state, y_meas = w[:ns], w[ns:ns + nc], w[ns + nc]
         u, e, state_next, flag = law.command(r, r_next, y_meas, u_ff, state,
                                              PIGains(gains[0], gains[1]), self.dt, model)
-        s_next, out = self.act.step_function(s, u, noise)
+        s_next, out = self.act.step_function(s, u, noise, d)
         y_meas_next = out[self.act.outputs.index("y_meas")] - y_off
-        return ca.Function("loop_step", [w, r, r_next, u_ff, gains, y_off, noise],
+        return ca.Function("loop_step", [w, r, r_next, u_ff, gains, y_off, noise, d],
                            [ca.vertcat(s_next, state_next, y_meas_next),
                             ca.vertcat(u, e, flag, out)],
-                           ["w", "r", "r_next", "u_ff", "gains", "y_off", "noise"],
+                           ["w", "r", "r_next", "u_ff", "gains", "y_off", "noise", "d"],
                            ["w_next", "out"])
 
     def runner(self, law: Controller | None = None, model=None, model_key: str = "") -> Accumulator:
@@ -154,7 +163,7 @@ class ClosedLoop:
     def run(self, reference, u_ff=None, gains: PIGains | None = None, controller: str | None = None,
             prepared: PreparedRig | None = None, noise=None,
             y_nominal=None, design: Plant | None = None,
-            online: bool = False) -> ClosedLoopResult:
+            online: bool = False, disturbance=None) -> ClosedLoopResult:
         """Run a controller on the rig after the protocol.
 
         reference: r at t_0..t_n (m, n + 1 values, relative to the remnant, r_0 should
@@ -171,7 +180,10 @@ class ClosedLoop:
         online: the reference is revealed one sample ahead only: a controller that
         previews P > 1 samples (``Controller.preview``) sees y*_k+1 held over the rest
         of its window; otherwise it sees y*_k+1..y*_k+P (held at the last value past
-        the end)."""
+        the end). disturbance: the plant's disturbance inputs d_0..d_n-1, each held over
+        its sample (``Plant.disturbances``: for the package's plants the tip load
+        ``F_load_N``, N; a 1-D array for one input), which no controller sees; None is
+        zero; the result's signals then hold it by input name."""
         r = np.asarray(reference, float).ravel()
         n = r.size - 1
         if n < 1:
@@ -198,27 +210,20 @@ class ClosedLoop:
                 raise InputError(f"{name}: not finite at sample {int(np.argmin(np.isfinite(a)))} "
                                  "(OCPResult.reference is NaN over the lead-in: pass the "
                                  "reference from t = 0 with the lead-in's own samples before it)")
+        dist = self.act.disturbance_samples(disturbance, n)
         gains = law.config_gains(self.act.cfg) if gains is None else law.gains(gains)
         prep = self.prepared() if prepared is None else prepared
         noise = self.act.noise(n) if noise is None else np.asarray(noise, float)
         y_meas0 = self._measured_at_start(prep)
-        model, model_key = None, ""
-        if law.needs_model:
-            if design is None:
-                raise InputError(f"controller {controller!r}: runs the design model inside; "
-                                 "give it (design=)")
-            if not np.isclose(design.dt, self.dt, rtol=1e-12):
-                raise InputError(f"design: its rig.sample_rate_Hz {1 / design.dt:g} Hz is not "
-                                 f"the rig's {1 / self.dt:g} Hz")
-            model = law.model_of(design)
-            model_key = design.model_digest + law.model_key(model)
+        model, model_key = self.model_for(law, design) if law.needs_model else (None, "")
         w0 = np.concatenate([prep.state, law.initial_state(model),
                              [y_meas0 - prep.y_meas_remnant]])
         tile = lambda v: np.tile(np.reshape(v, (-1, 1)), (1, n))  # noqa: E731
         W, Y = self.runner(law, model, model_key).run(
             w0, target[:-1].reshape(1, -1), preview_window(target, law.preview(model), online),
             uff.reshape(1, -1),
-            tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]), tile(prep.y_meas_remnant), noise)
+            tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]), tile(prep.y_meas_remnant), noise,
+            dist)
         first = self.act.outputs_at(prep.state)
         first["y_meas"] = y_meas0
         sig = {k: np.concatenate([[first[k]], Y[3 + j]]) for j, k in enumerate(self.act.outputs)}
@@ -230,9 +235,27 @@ class ClosedLoop:
         sig.update(u=held(Y[0]), u_ff=held(uff), controller_flag=held(Y[2]),
                    e=target - sig["y_meas"], r=r,
                    y_meas_nominal=target)
+        if disturbance is not None:
+            sig.update({k: held(v) for k, v in zip(self.act.disturbances, dist)})
         return ClosedLoopResult(controller, gains, self.dt * np.arange(n + 1), sig,
                                 np.array(W[:self.act.layout.size, -1]).ravel(),
-                                self.act.units, self.act.drive_output)
+                                self.act.units, self.act.drive_output,
+                                self.act.disturbances if disturbance is not None else ())
+
+    def model_for(self, law: Controller, design: Plant | None):
+        """(what ``law`` runs of the design model, ``law.model_of(design)``; the key its
+        compiled loop is kept under), built once per controller and design."""
+        if design is None:
+            raise InputError(f"controller {law.name!r}: runs the design model inside; "
+                             "give it (design=)")
+        if not np.isclose(design.dt, self.dt, rtol=1e-12):
+            raise InputError(f"design: its rig.sample_rate_Hz {1 / design.dt:g} Hz is not "
+                             f"the rig's {1 / self.dt:g} Hz")
+        key = (law.law_key, id(design))
+        if key not in self._models:
+            model = law.model_of(design)
+            self._models[key] = (design, model, design.model_digest + law.model_key(model))
+        return self._models[key][1:]
 
     def _measured_at_start(self, prep: PreparedRig) -> float:
         """What the ADC read at drive start (raw, m): the protocol's last measurement."""

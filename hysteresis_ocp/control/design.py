@@ -84,7 +84,7 @@ def linearize(cfg: PlantConfig, state: np.ndarray | None = None) -> DiscreteLine
     if state is None:
         state = operating_point(build_plant(cfg))
     s, u = ca.MX.sym("s", act.layout.size), ca.MX.sym("u")
-    s_next, out = act.step_function(s, u, ca.DM.zeros(2))
+    s_next, out = act.step_function(s, u, ca.DM.zeros(2), ca.DM.zeros(len(act.disturbances)))
     y = out[act.outputs.index("y_meas")]
     jac = ca.Function("plant_step_jacobians", [s, u], [ca.jacobian(s_next, s), ca.jacobian(s_next, u),
                                       ca.jacobian(y, s), ca.jacobian(y, u)])

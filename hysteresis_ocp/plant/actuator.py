@@ -2,8 +2,8 @@
 
 Signal path per sample (10 kHz):
 DAC (quantize, hold) -> amplifier (first order) -> coil + HEM (implicit flux balance)
--> force (11) -> structure + probe + signal amplifier (exact first-order-hold
-discretization) -> ADC (noise, quantize). The current monitor feeds the same ADC.
+-> force (11), plus the tip load (``disturbances``) -> structure + probe + signal
+amplifier (exact first-order-hold discretization) -> ADC (noise, quantize). The current monitor feeds the same ADC.
 Everything after the DAC advances in ``numerics.substeps`` equal substeps per sample:
 the force's straight-line hold is second-order accurate, and within a sample the
 current bends as the amplifier follows the DAC step.

@@ -59,16 +59,21 @@ class BalanceSteps:
         self.C_v = self.mech.C
         self.C_meas = chain.displacement_from_adc(self.C_v, cfg.rig)
 
-    def substep(self, s, u_held):
+    #: the load on the structure's tip (N, along the displacement), which the design
+    #: model does not know: added to the actuator's force on the structure
+    disturbances = ("F_load_N",)
+
+    def substep(self, s, u_held, disturbance=None):
         """One integration step of length h with the DAC output u_held (simulator: the
         end-of-step field comes from the balance's Newton solve); also the residual
-        (field units) that solve left."""
+        (field units) that solve left. ``disturbance``: the tip load (N, one value held
+        over the sample), or None."""
         L, h = self.layout, self.h
         v_end, v_mean = chain.amplifier_step(s[L.v_amp], u_held, self.cfg.rig.amplifier, h)
         H_new, x_new, M_new, r = self.balance.solve_field(s[L.lam], s[L.drive], s[L.M], v_mean,
                                                           h, s[L.x], self._hem_update,
                                                           self.newton_iterations)
-        return self._advance(s, v_end, v_mean, H_new, x_new, M_new), r
+        return self._advance(s, v_end, v_mean, H_new, x_new, M_new, disturbance), r
 
     def _hem_update(self, x, H, dt):
         """The HEM step of the simulator's solve: on the active set unless the plant was
@@ -108,14 +113,18 @@ class BalanceSteps:
         s, r = self.substep_given_current(s, H_new, M_new)
         return s, r, s[self.layout.v_amp]
 
-    def _advance(self, s, v_end, v_mean, H_new, x_new, M_new):
-        """The explicit part of a substep, given the end-of-substep field and HEM state."""
+    def _advance(self, s, v_end, v_mean, H_new, x_new, M_new, load=None):
+        """The explicit part of a substep, given the end-of-substep field and HEM state;
+        ``load``: a tip force (N) held over the substep, added to the actuator's (the
+        first-order hold of a constant is exact: a zero-order-held load)."""
         L, h = self.layout, self.h
         d, lam, M, z = s[L.drive], s[L.lam], s[L.M], s[L.z]
         d_new = self.balance.current(H_new)
         lam_new = self.balance.flux_after(lam, d, v_mean, h, d_new)
-        z_new = foh_step(ca.DM(self.Phi), ca.DM(self.G0), ca.DM(self.G1), z,
-                         self.force_of(M), self.force_of(M_new))
+        F, F_new = self.force_of(M), self.force_of(M_new)
+        if load is not None:
+            F, F_new = F + load[0], F_new + load[0]
+        z_new = foh_step(ca.DM(self.Phi), ca.DM(self.G0), ca.DM(self.G1), z, F, F_new)
         return ca.vertcat(d_new, lam_new, M_new, v_end, x_new, z_new)
 
 

@@ -143,6 +143,11 @@ class Plant(ABC):
     residual_reported: float = float("inf")
     #: a typical size of the field (its unit): the optimizers' unit of field and residual
     field_scale: float = 1.0
+    #: the simulator step's disturbance inputs, by name with unit (e.g. "F_load_N"), each
+    #: one value per sample held over it; the optimizer's and the controllers' equations
+    #: never see them (the design model does not know the load). Empty: none; such a
+    #: plant's ``substep`` takes no disturbance argument
+    disturbances: tuple[str, ...] = ()
 
     def __init__(self, cfg: PlantConfig, quantize: bool = True, compiled: bool = True,
                  active_set: bool = True):
@@ -166,7 +171,9 @@ class Plant(ABC):
     @abstractmethod
     def substep(self, s, u_held):
         """The simulator's substep of length ``h`` with the DAC output ``u_held`` (V):
-        (next state, the residual its implicit solve left, in field units)."""
+        (next state, the residual its implicit solve left, in field units). A plant
+        with ``disturbances`` takes a third argument, their values held over the sample
+        (a CasADi column in ``disturbances`` order)."""
 
     @abstractmethod
     def substep_given_field(self, s, u_held, H_new, M_new):
@@ -225,12 +232,14 @@ class Plant(ABC):
         """Refuse a run whose implicit solve was left unsolved (default: nothing)."""
 
     # --- built on the interface --------------------------------------------------------
-    def step_expr(self, s, u, noise):
-        """State after one sample and the sample's outputs (CasADi expressions)."""
+    def step_expr(self, s, u, noise, disturbance=None):
+        """State after one sample and the sample's outputs (CasADi expressions), with the
+        ``disturbances`` held over it (a column; None: none)."""
         u_held = chain.quantize(u, self.cfg.rig.dac) if self.quantize else u
+        extra = (disturbance,) if self.disturbances and disturbance is not None else ()
         residual = 0
         for _ in range(self.substeps):
-            s, r = self.substep(s, u_held)
+            s, r = self.substep(s, u_held, *extra)
             residual = ca.fmax(residual, ca.fabs(r))
         return s, self.sample_outputs(s, u_held, residual, noise)
 
@@ -245,14 +254,38 @@ class Plant(ABC):
     @cached_property
     def _step_mx(self) -> ca.Function:
         s, u, noise = ca.MX.sym("s", self.layout.size), ca.MX.sym("u"), ca.MX.sym("noise", 2)
-        s_new, out = self.step_expr(s, u, noise)
-        return ca.Function("plant_step", [s, u, noise], [s_new, out],
-                           ["s", "u", "noise"], ["s_next", "out"])
+        d = ca.MX.sym("d", len(self.disturbances))
+        s_new, out = self.step_expr(s, u, noise, d)
+        return ca.Function("plant_step", [s, u, noise, d], [s_new, out],
+                           ["s", "u", "noise", "d"], ["s_next", "out"])
 
     @cached_property
     def step_function(self) -> ca.Function:
-        """plant_step(s, u, noise) -> (s_next, outputs); outputs named in ``outputs``."""
+        """plant_step(s, u, noise, d) -> (s_next, outputs); outputs named in ``outputs``;
+        d: the ``disturbances`` over the sample (no rows for a plant without)."""
         return compile_function(self._step_mx) if self.compiled else self._step_mx
+
+    def disturbance_samples(self, disturbance, n: int) -> np.ndarray:
+        """The disturbance inputs over n samples as the step takes them, (rows of
+        ``disturbances``, n): None is zero; one row may be given as a 1-D array. A plant
+        without disturbance inputs refuses a nonzero one."""
+        rows = len(self.disturbances)
+        if disturbance is None:
+            return np.zeros((rows, n))
+        d = np.asarray(disturbance, float)
+        if not rows:
+            if d.size and np.any(d != 0):
+                raise InputError(f"disturbance: plant type {self.cfg.type!r} has no "
+                                 "disturbance input (Plant.disturbances is empty)")
+            return np.zeros((0, n))
+        d = d.reshape(1, -1) if d.ndim == 1 and rows == 1 else d
+        if d.shape != (rows, n):
+            raise InputError(f"disturbance: shape {d.shape}, needs ({rows}, {n}): one row per "
+                             f"input ({', '.join(self.disturbances)}), one value per sample")
+        if not np.all(np.isfinite(d)):
+            raise InputError(f"disturbance: not finite at sample "
+                             f"{int(np.argmin(np.all(np.isfinite(d), axis=0)))}")
+        return d
 
     def _digest_extra(self) -> str:
         """What ``simulate`` checks beyond the step, for ``model_digest``."""
@@ -297,10 +330,13 @@ class Plant(ABC):
         if self.residual_output is not None:
             self.check_residual(sig[self.residual_output])
 
-    def simulate(self, u_dac, s0=None, noise=None, keep_states: bool = False) -> SimulationResult:
+    def simulate(self, u_dac, s0=None, noise=None, keep_states: bool = False,
+                 disturbance=None) -> SimulationResult:
         """Run the plant for DAC commands ``u_dac`` (V, one per sample) from state ``s0``
         (default ``initial_state()``). With ``keep_states`` the result's ``states`` holds
-        the state at every sample (columns 0..n), for example to initialize an optimizer."""
+        the state at every sample (columns 0..n), for example to initialize an optimizer.
+        ``disturbance``: the ``disturbances`` per sample (``disturbance_samples``;
+        default zero)."""
         u = np.asarray(u_dac, float).ravel()
         if not np.all(np.isfinite(u)):
             raise ModelRangeError(f"{self.cfg.name}: the DAC command is not a finite number at "
@@ -308,7 +344,8 @@ class Plant(ABC):
         s = self.initial_state() if s0 is None else np.asarray(s0, float)
         noise = self.noise(u.size) if noise is None else np.asarray(noise, float)
         first = self.outputs_at(s)
-        S, Y = self.runner.run(s, u.reshape(1, -1), noise, keep_states=keep_states)
+        d = self.disturbance_samples(disturbance, u.size)
+        S, Y = self.runner.run(s, u.reshape(1, -1), noise, d, keep_states=keep_states)
         last = S[:, -1] if S.shape[1] else s
         Y = np.hstack([np.array([[first[k]] for k in self.outputs]), Y])
         sig = {k: Y[j] for j, k in enumerate(self.outputs)}

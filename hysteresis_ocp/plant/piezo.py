@@ -16,7 +16,8 @@ chain -> ADC. The N layers are electrically in parallel, each of thickness t and
 * strain S = Q (P^2 - P_r^2) (electrostriction, P = eps0 M; zero in the remanent state),
   so about a poled state P_0 the piezoelectric coefficient is d33 = 2 Q P_0 eps0
   (eps_r - 1); Q from the datasheet's small-signal d33 at P_0 = P_r. The force on the
-  lumped structure is the blocked force Y A S: m y'' + c y' + (Y A / L + k_L) y = Y A S.
+  lumped structure is the blocked force Y A S, plus the tip load F_load (the plant's
+  disturbance input): m y'' + c y' + (Y A / L + k_L) y = Y A S + F_load.
 
 State: d (V), lambda = R q (V s), M (V/m), v_amp (V, about the bias), the HEM's
 fractions, structure and sensor states.
