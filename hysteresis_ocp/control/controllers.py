@@ -84,6 +84,12 @@ class Controller:
         (``y_next`` = y*_k+1..y*_k+P, a column of P values; 1: one value, y*_k+1)."""
         return 1
 
+    def update_interval(self, model) -> int:
+        """Samples per update of the command: 1 (every sample), or M for a law that
+        computes every M samples and holds its result between (its compute then has M
+        sample periods; ``control.timing``)."""
+        return 1
+
     def initial_state(self, model) -> np.ndarray:
         """The controller's state at the start of the drive."""
         return np.zeros(self.state_size(model))
