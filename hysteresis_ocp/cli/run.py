@@ -114,14 +114,13 @@ def _run(args, stop: "_Stop") -> int:
             bar.close()
     # from here a signal only ends the run once the tables are written (atomically)
     records = tables.load_records(runs, exp.units, returned)
-    table = tables.rows(records, exp.spec)
-    tables.write_tables(folder, exp.spec.name, table, exp.spec, records)
-    if exp.spec.draws is None:
-        figs = tables.figures(folder, runs, records, exp.spec)
-    else:       # Figures 9-11 of the first plant; the draws' distributions
+    written = tables.reports(folder, runs, records, exp.units, exp.spec)
+    tabled = [f for f in written if not f.endswith(".png")]
+    figs = [f for f in written if f.endswith(".png")]
+    if exp.spec.draws is not None:   # Figures 9-11 of the first plant; the draws' distributions
         figs = tables.figures(folder, runs, [r for r in records if r["values"]["draw"] == 0],
                               exp.spec) + draws_report.write(folder, records, exp.spec)
-    io.mark(folder, [f"{exp.spec.name}.csv", f"{exp.spec.name}.md", "summary.json", *figs])
+    io.mark(folder, [*tabled, "summary.json", *figs])
     failed = [r for r in records if r["status"] != "done"]
     tables.write_atomically(folder / "summary.json", lambda p: io.write_json(p, {
         "experiment": exp.spec.name, "cases": len(records), "finished": len(records) - len(failed),

@@ -48,6 +48,9 @@ from ..ocp.continuation import solve_with_continuation, stage_configs
 from ..ocp.methods import transcribe
 from ..ocp.windows import solve_tracking
 from ..plant import build_plant
+from ..plant.base import PLANTS
+from ..control.references import band_limited_reference
+from ..control.timing import time_command
 from ..plugins import load_plugins
 from ..plant.base import sensor_noise
 from .. import io
@@ -65,10 +68,102 @@ class _Spec(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
+class RandomReference(_Spec):
+    """A band-limited random reference (``control.references.band_limited_reference``)."""
+
+    band_Hz: list[float] = Field([50.0, 1000.0], min_length=2, max_length=2,
+                                 description="[low, high], 0 < low < high < Nyquist")
+    rms_m: float = Field(30e-6, gt=0, le=1e-3, description="RMS over the record, m")
+    duration_s: float = Field(0.1, gt=0, le=10, description="the record's length, s")
+    fade_in_s: float = Field(0.005, ge=0, description="raised-cosine fade-in, s "
+                             "(within duration_s)")
+    seed: int = Field(0, ge=0, description="seeds the phases")
+
+    @field_validator("band_Hz")
+    @classmethod
+    def _band(cls, v):
+        if not 0 < v[0] < v[1]:
+            raise ValueError(f"[{v[0]:g}, {v[1]:g}]: needs 0 < low < high")
+        return v
+
+    def label(self) -> str:
+        return (f"random{self.band_Hz[0]:g}-{self.band_Hz[1]:g}Hz-{self.rms_m * 1e6:g}um"
+                f"-{self.duration_s * 1e3:g}ms-seed{self.seed}")
+
+
 class Case(_Spec):
-    frequency_Hz: float = Field(gt=0)
+    frequency_Hz: Optional[float] = Field(None, gt=0, description="a sine reference; or random")
     periods: Optional[float] = Field(None, gt=0, description="default: reference.periods")
     amplitude_m: Optional[float] = Field(None, gt=0, description="default: reference.amplitude_m")
+    random: Optional[RandomReference] = Field(
+        None, description="a band-limited random reference instead of a sine")
+
+    @model_validator(mode="after")
+    def _one_reference(self):
+        if (self.frequency_Hz is None) == (self.random is None):
+            raise ValueError("each case needs frequency_Hz (a sine) or random (a band-limited "
+                             "random reference), not both")
+        if self.random is not None and (self.periods or self.amplitude_m):
+            raise ValueError("periods and amplitude_m: only with frequency_Hz (a random "
+                             "reference has duration_s and rms_m)")
+        return self
+
+
+class DisturbanceSpec(_Spec):
+    """A load on the plant's disturbance input (``Plant.disturbances``; the package's
+    plants: the tip force F_load_N, N, along the displacement), unknown to the design."""
+
+    kind: Literal["step", "sine"]
+    amplitude_N: float = Field(description="the step's size or the sine's amplitude, N; "
+                               "|value| at most 1e4")
+    start_s: float = Field(0.0, ge=0, description="when it starts, s after the reference's "
+                           "start (zero before, the lead-in included)")
+    frequency_Hz: Optional[float] = Field(None, gt=0, description="kind sine: its frequency "
+                                          "(below the rig's Nyquist frequency)")
+    input: Optional[str] = Field(None, description="the plant's disturbance input (default "
+                                 "its first)")
+
+    @model_validator(mode="after")
+    def _kind(self):
+        if not 0 < abs(self.amplitude_N) <= 1e4:
+            raise ValueError(f"amplitude_N {self.amplitude_N:g}: must be nonzero and at most "
+                             "1e4 N in size")
+        if (self.kind == "sine") != (self.frequency_Hz is not None):
+            raise ValueError("frequency_Hz: needed with kind sine, only with it")
+        return self
+
+    def samples(self, lead: int, n: int, dt: float) -> np.ndarray:
+        """The load at the drive's samples (lead-in first, then the reference's n), N,
+        held over each sample."""
+        t = dt * (np.arange(lead + n) - lead) - self.start_s
+        on = t >= -1e-12
+        if self.kind == "step":
+            return np.where(on, self.amplitude_N, 0.0)
+        return np.where(on, self.amplitude_N * np.sin(2 * np.pi * self.frequency_Hz * t), 0.0)
+
+
+class SettingSpec(_Spec):
+    """Cases run under other conditions, with tables and figures of their own."""
+
+    name: str
+    description: str = ""
+    cases: list[Case] = Field(min_length=1)
+    online: bool = Field(False, description="the reference revealed one sample ahead only "
+                         "(ClosedLoop.run(online=True))")
+    disturbance: Optional[DisturbanceSpec] = None
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):
+        if not NAME.match(v):
+            raise ValueError("letters, digits, '_', '-', '.' only (it names tables and runs)")
+        return v
+
+
+class RealTimeSpec(_Spec):
+    """Time each controller's command on its run's inputs (``control.timing``)."""
+
+    repeats: int = Field(3, ge=1, le=100, description="passes over each run's samples")
 
 
 class ReferenceSpec(_Spec):
@@ -129,6 +224,11 @@ class ExperimentSpec(_Spec):
         None, description="identify the design on the plant per case, then solve again")
     draws: Optional[DrawsSpec] = Field(
         None, description="run every case on plants drawn from parameter uncertainties")
+    settings: list[SettingSpec] = Field(
+        default_factory=list, description="more cases under other conditions (an online "
+        "reference, a load), a table each")
+    real_time: Optional[RealTimeSpec] = Field(
+        None, description="measure each controller's compute per update against its period")
     error_on: Literal["measurement", "displacement"] = "measurement"
     noise_seed: int = Field(0, ge=0, description="seed of the per-unit ADC noise streams")
     paper: dict[str, dict[float, float]] = Field(
@@ -178,7 +278,75 @@ class ExperimentSpec(_Spec):
         both = sorted(set(self.sweep) & set(self.draws.keys if self.draws else ()))
         if both:
             raise ValueError(f"draws.keys: {both[0]!r} is swept too; draw or sweep it")
+        names = [s.name for s in self.settings]
+        if len(set(names)) != len(names):
+            raise ValueError("settings: each name once")
+        if self.settings and self.draws is not None:
+            raise ValueError("settings: not with draws")
+        if self.draws is not None and any(c.random for c in self.cases):
+            raise ValueError("cases: random: not with draws")
         return self
+
+
+def _check_case(u: dict, design: PlantConfig, plant: PlantConfig, where: str) -> None:
+    """A unit's reference and load, refused with the key that is out of range."""
+    rate = design.rig.sample_rate_Hz
+    if u.get("reference") is None:
+        check_frequency(u["frequency_Hz"], rate, f"{where}: frequency_Hz")
+        sample_count(u["periods"], u["frequency_Hz"], 1.0 / rate, f"{where}: periods")
+        check_amplitude(u["amplitude_m"], 1.0, plant.geometry.length_m,
+                        f"{where}: amplitude_m", "m")
+    else:
+        try:
+            r = case_reference(u, 1.0 / rate)
+        except InputError as exc:
+            raise ConfigError(f"{where}: random: {exc}") from None
+        check_amplitude(float(np.max(np.abs(r))), 1.0, plant.geometry.length_m,
+                        f"{where}: random: its peak (m)", "m")
+    d = u.get("disturbance")
+    if d is None:
+        return
+    inputs = PLANTS[plant.type].disturbances if plant.type in PLANTS else ()
+    if not inputs:
+        raise ConfigError(f"{where}: disturbance: plant type {plant.type!r} has no "
+                          "disturbance input")
+    if d["input"] is not None and d["input"] not in inputs:
+        raise ConfigError(f"{where}: disturbance.input {d['input']!r}: must be one of "
+                          f"{', '.join(inputs)}")
+    if d["kind"] == "sine":
+        check_frequency(d["frequency_Hz"], rate, f"{where}: disturbance.frequency_Hz")
+    length = case_duration(u, 1.0 / rate)
+    if d["start_s"] >= length:
+        raise ConfigError(f"{where}: disturbance.start_s {d['start_s']:g}: must be before "
+                          f"the reference ends ({length:g} s)")
+
+
+def case_reference(unit: dict, dt: float) -> np.ndarray:
+    """A unit's random reference (``band_limited_reference``; None for a sine case)."""
+    c = unit.get("reference")
+    if c is None:
+        return None
+    return band_limited_reference(dt, c["duration_s"], c["band_Hz"], c["rms_m"], c["seed"],
+                                  c["fade_in_s"])
+
+
+def case_duration(unit: dict, dt: float) -> float:
+    """How long a unit's reference lasts, s."""
+    if unit.get("reference") is not None:
+        return dt * round(unit["reference"]["duration_s"] / dt)
+    return dt * sample_count(unit["periods"], unit["frequency_Hz"], dt)
+
+
+def disturbance_of(unit: dict, plant_inputs: tuple, lead: int, n: int, dt: float):
+    """A unit's load as ``ClosedLoop.run(disturbance=)`` takes it ((inputs, lead + n),
+    N), or None."""
+    d = unit.get("disturbance")
+    if d is None:
+        return None
+    out = np.zeros((len(plant_inputs), lead + n))
+    out[plant_inputs.index(d["input"] or plant_inputs[0])] = DisturbanceSpec(**d).samples(
+        lead, n, dt)
+    return out
 
 
 def _id_value(v) -> str:
@@ -228,11 +396,7 @@ class Experiment:
             if rates[0] != rates[1]:
                 raise ConfigError(f"{path}: design and plant rig.sample_rate_Hz differ "
                                   f"({rates[0]:g} and {rates[1]:g} Hz); they must be equal")
-            check_frequency(u["frequency_Hz"], rates[0], f"{path}: cases: frequency_Hz")
-            sample_count(u["periods"], u["frequency_Hz"], 1.0 / rates[0],
-                         f"{path}: cases ({u['id']}): periods")
-            check_amplitude(u["amplitude_m"], 1.0, plant.geometry.length_m,
-                            f"{path}: cases ({u['id']}): amplitude_m", "m")
+            _check_case(u, design, plant, f"{path}: cases ({u['id']})")
             if any(find_controller(c).feedforward for c in spec.controllers):
                 stage_configs(design)        # a design kernel the optimizer can take
             if spec.calibration is not None:
@@ -288,24 +452,19 @@ class Experiment:
     def _units(self, max_cases: int | None = None) -> list[dict]:
         s = self.spec
         keys = list(s.sweep)
-        n = len(s.cases) * math.prod(len(v) for v in s.sweep.values())
+        groups = [(None, s.cases)] + [(st, st.cases) for st in s.settings]
+        n = sum(len(c) for _, c in groups) * math.prod(len(v) for v in s.sweep.values())
         if max_cases is not None and n > max_cases:
-            sizes = " x ".join(str(len(v)) for v in [s.cases, *s.sweep.values()])
+            sizes = " x ".join(str(len(v)) for v in [[c for _, g in groups for c in g],
+                                                     *s.sweep.values()])
             raise ConfigError(f"{self.source}: {n} cases ({sizes}); at most {max_cases} "
                               f"unless --max-cases {n} lifts the cap")
         combos = list(itertools.product(*(s.sweep[k] for k in keys))) or [()]
         units = []
-        for case in s.cases:
-            for combo in combos:
-                values = dict(zip(keys, combo))
-                periods = case.periods or s.reference.periods
-                amplitude = case.amplitude_m or s.reference.amplitude_m
-                parts = [f"{case.frequency_Hz:g}Hz"] + [f"{k.split('.')[-1]}={_id_value(v)}"
-                                                       for k, v in values.items()]
-                if case.periods or case.amplitude_m:
-                    parts.insert(1, f"{periods:g}p-{amplitude * 1e6:g}um")
-                units.append({"id": "_".join(parts).replace("/", "-"), "frequency_Hz": case.frequency_Hz,
-                              "periods": periods, "amplitude_m": amplitude, "values": values})
+        for setting, cases in groups:
+            for case in cases:
+                for combo in combos:
+                    units.append(self._unit(setting, case, dict(zip(keys, combo))))
         if s.draws is not None:
             units = self._drawn(units)
         ids = [u["id"] for u in units]
@@ -313,6 +472,30 @@ class Experiment:
             raise ConfigError(f"{self.source}: cases: two runs would share the name "
                               f"{next(i for i in ids if ids.count(i) > 1)!r}")
         return units
+
+    def _unit(self, setting: SettingSpec | None, case: Case, values: dict) -> dict:
+        """One case with one swept combination: its name (a setting's prefixed with the
+        setting's name), its reference and, in a setting, its conditions."""
+        s = self.spec
+        swept = [f"{k.split('.')[-1]}={_id_value(v)}" for k, v in values.items()]
+        if case.random is not None:
+            parts = [case.random.label()] + swept
+            unit = {"frequency_Hz": None, "periods": None, "amplitude_m": None,
+                    "reference": case.random.model_dump()}
+        else:
+            periods = case.periods or s.reference.periods
+            amplitude = case.amplitude_m or s.reference.amplitude_m
+            parts = [f"{case.frequency_Hz:g}Hz"] + swept
+            if case.periods or case.amplitude_m:
+                parts.insert(1, f"{periods:g}p-{amplitude * 1e6:g}um")
+            unit = {"frequency_Hz": case.frequency_Hz, "periods": periods,
+                    "amplitude_m": amplitude}
+        if setting is not None:
+            parts.insert(0, setting.name)
+            unit.update(setting=setting.name, online=setting.online,
+                        disturbance=setting.disturbance.model_dump() if setting.disturbance
+                        else None)
+        return {"id": "_".join(parts).replace("/", "-"), **unit, "values": values}
 
     def _drawn(self, units: list[dict]) -> list[dict]:
         """Each unit on every drawn plant (``draws``): ``values`` gains ``draw`` (the
@@ -398,8 +581,10 @@ def _solve_key(design_dump: dict, unit: dict, plant_dump: dict | None = None) ->
     except its feedback gains (``control``), the case, and, with a calibration, the
     plant config (the calibrated solve is fitted to the plant's recorded response)."""
     design = {k: v for k, v in design_dump.items() if k != "control"}
-    return json.dumps([design, unit["frequency_Hz"], unit["periods"], unit["amplitude_m"],
-                       plant_dump], sort_keys=True, default=str)
+    key = [design, unit["frequency_Hz"], unit["periods"], unit["amplitude_m"], plant_dump]
+    if unit.get("reference") is not None:
+        key.append(unit["reference"])
+    return json.dumps(key, sort_keys=True, default=str)
 
 
 def run_cases(exp: Experiment, units: list[dict], runs: Path,
@@ -443,7 +628,7 @@ def run_cases(exp: Experiment, units: list[dict], runs: Path,
     for u in units:         # a calibration's recording noise: the group's, not the runner's
         u["leader"] = exp.group_leader(u["id"])
     # longest first (samples ~ periods / frequency), so that the workers end together
-    groups = sorted(exp.groups(units), key=lambda g: -g[0]["periods"] / g[0]["frequency_Hz"])
+    groups = sorted(exp.groups(units), key=lambda g: -case_duration(g[0], 1.0))
     spec_data, records, completed = exp.spec.model_dump(), {}, False
     try:
         Path(runs).mkdir(parents=True, exist_ok=True)
@@ -534,12 +719,26 @@ def _solve_design(design: PlantConfig, problem, unit: dict, warm=None):
     (a continuation in the smoothing first, if it has stages), warm from ``warm`` =
     (result, transcription) of a problem of the same shape if given."""
     if len(stage_configs(design)) > 1:
+        if unit.get("reference") is not None:
+            raise ConfigError("random: a design with continuation stages (ocp."
+                              "continuation_widths_A_per_m) solves sine references only")
         return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
                                        unit["periods"]).result, None
     if warm is not None and warm[1] is not None:     # (the transcription checks the shape)
         ms = transcribe(problem, scale_like=warm[1])
         return ms.solve(warm[0]), ms
     return solve_tracking(problem)
+
+
+def _problem(design: PlantConfig, unit: dict, actuator):
+    """A unit's tracking problem on ``design``: its sine, or its random reference (the
+    optimizer's initial guess then a sine at the band's geometric centre)."""
+    r = case_reference(unit, actuator.dt)
+    if r is None:
+        return tracking_problem(design, unit["frequency_Hz"], unit["amplitude_m"],
+                                unit["periods"], actuator=actuator)
+    band = unit["reference"]["band_Hz"]
+    return tracking_problem(design, math.sqrt(band[0] * band[1]), actuator=actuator, reference=r)
 
 
 def _solve(design: PlantConfig, problem, unit: dict, loop: ClosedLoop, spec, noise) -> dict:
@@ -575,8 +774,7 @@ def _solve(design: PlantConfig, problem, unit: dict, loop: ClosedLoop, spec, noi
         fitted = cal.design
         if c.hessian != fitted.ocp.hessian:
             fitted = override_config(fitted, [f"ocp.hessian={c.hessian}"])
-        problem2 = tracking_problem(fitted, unit["frequency_Hz"], unit["amplitude_m"],
-                                    unit["periods"], actuator=build_plant(fitted))
+        problem2 = _problem(fitted, unit, build_plant(fitted))
         sol2, _ = _solve_design(fitted, problem2, unit, warm=(sol, ms))
     summary = cal.summary()
     summary["uncalibrated_open_loop"] = run.percent_rms_error(spec.error_on == "measurement", lead)
@@ -604,9 +802,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         design, plant = exp.configs(unit)
         spec = exp.spec
         loop = _cached("plant" + _config_key(plant), lambda: ClosedLoop(build_plant(plant)))
-        problem = _once(shared, "problem", lambda: tracking_problem(
-            design, unit["frequency_Hz"], unit["amplitude_m"], unit["periods"],
-            actuator=_cached("design" + _config_key(design), lambda: build_plant(design))))
+        problem = _once(shared, "problem", lambda: _problem(
+            design, unit, _cached("design" + _config_key(design), lambda: build_plant(design))))
         lead, r = problem.lead_in, problem.reference
         n = problem.N
         noise = _unit_noise(plant, spec, unit["id"], n)
@@ -643,6 +840,16 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
         # solution's predicted measurement throughout (the perturbation (33) about the
         # nominal trajectory: the reference only where the design tracks the measurement)
         ref = np.concatenate([np.zeros(lead), r])
+        # a setting's conditions: the load (unknown to the design and to the calibration,
+        # which recorded the rig without it), the reference revealed online
+        online = bool(unit.get("online"))
+        conditions = {"online": online,
+                      "disturbance": disturbance_of(unit, loop.act.disturbances, lead, n - lead,
+                                                     loop.dt)}
+        if unit.get("setting") is not None:
+            record.update({k: unit[k] for k in ("setting", "online", "disturbance")})
+        if unit.get("reference") is not None:
+            record["reference"] = unit["reference"]
         for ctl in spec.controllers:
             law = find_controller(ctl)
             if law.feedforward and u_star is None:
@@ -652,7 +859,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
             ff = {"u_ff": u_star, "y_nominal": solved["y_meas_nominal"]} if law.feedforward else {}
             if law.needs_model:        # the design model inside the controller
                 ff["design"] = _cached("design" + _config_key(design), lambda: build_plant(design))
-            res = loop.run(ref, gains=law.config_gains(design), controller=ctl, noise=noise, **ff)
+            res = loop.run(ref, gains=law.config_gains(design), controller=ctl, noise=noise,
+                           **conditions, **ff)
             io.write_table(out, ctl, res.columns(lead))
             record["runs"][ctl] = {
                 "status": "done",
@@ -664,6 +872,18 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 "max_abs_u_V": float(np.nanmax(np.abs(res["u"]))),
                 "gains": law.describe_gains(res.gains, design.geometry.length_m),
                 "controller_flagged_samples": res.flagged_samples}
+            model = loop.model_for(law, ff["design"])[0] if law.needs_model else None
+            if unit.get("setting") is not None:
+                # what the controller knew of the reference: a replayed input was solved
+                # for all of it in advance, whether or not the loop reveals it online; a
+                # feedback law sees y*_k+1 online, its preview window otherwise
+                ahead = 1 if online else law.preview(model)
+                record["runs"][ctl]["reference_known"] = (
+                    "in advance" if law.feedforward else
+                    "online" if ahead == 1 else f"{ahead} samples ahead")
+            if spec.real_time is not None:
+                record["runs"][ctl]["timing"] = time_command(
+                    law, model, res, loop.dt, online, spec.real_time.repeats).as_record()
             record["drive_column"] = loop.act.column(loop.act.drive_output)
             if law.feedback_about(True) == "y_meas_nominal_m":   # (a record without it fed
                 record["runs"][ctl]["feedback_about"] = "y_meas_nominal"   # back about r)
@@ -671,13 +891,17 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
             # what the calibration changed: the uncalibrated input's open-loop run (the
             # recording, with the noise of the unit that solved) and its hybrid run
             cal = record["calibration"]
-            if "open_loop" in spec.controllers:
+            nominal = solved["calibration"]["nominal"]
+            if "open_loop" in spec.controllers and conditions["disturbance"] is None:
                 cal["uncalibrated"]["open_loop"] = cal["uncalibrated_open_loop"]
+            elif "open_loop" in spec.controllers:     # the recording had no load: run it
+                cal["uncalibrated"]["open_loop"] = loop.run(
+                    ref, nominal.u, controller="open_loop", noise=noise,
+                    **conditions).percent_rms_error(spec.error_on == "measurement", lead)
             if "hybrid" in spec.controllers:
-                nominal = solved["calibration"]["nominal"]
                 res = loop.run(ref, nominal.u, gains=find_controller("hybrid").config_gains(design),
                                controller="hybrid", noise=noise,
-                               y_nominal=solved["calibration"]["nominal_y_meas"])
+                               y_nominal=solved["calibration"]["nominal_y_meas"], **conditions)
                 cal["uncalibrated"]["hybrid"] = res.percent_rms_error(
                     spec.error_on == "measurement", lead)
         failed = [c for c, v in record["runs"].items() if v["status"] != "done"]
