@@ -100,7 +100,7 @@ def test_every_run_is_timed_against_its_period(swept):
     ("settings: [{name: a, cases: [{random: {duration_s: 0.1, fade_in_s: 0.5}}]}]\n",
      ["fade_in_s 0.5: must be within [0, duration_s = 0.1]"]),
     ("settings: [{name: a, cases: [{frequency_Hz: 500, random: {}}]}]\n",
-     ["settings.0.cases.0", "frequency_Hz (a sine) or random"]),
+     ["settings.0.cases.0", "one of frequency_Hz (a sine) and random"]),
     ("settings: [{name: a, disturbance: {kind: step, amplitude_N: 1, frequency_Hz: 5}, "
      "cases: [{frequency_Hz: 500}]}]\n", ["settings.0.disturbance", "only with it"]),
     ("settings: [{name: a, disturbance: {kind: sine, amplitude_N: 1, frequency_Hz: 6000}, "

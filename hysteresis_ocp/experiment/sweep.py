@@ -2,8 +2,10 @@
 
 An experiment file (YAML, see docs/experiments.md) names a design config (what the
 optimizer and the PI design know) and a plant config (the rig the controllers run on),
-the controllers, the cases (frequency, optionally periods and amplitude) and optionally
-a cartesian sweep over any config keys (``design.<key path>`` or ``plant.<key path>``).
+the controllers, the cases (frequency, optionally periods and amplitude; or a
+band-limited random reference), optionally a cartesian sweep over any config keys
+(``design.<key path>`` or ``plant.<key path>``), and optionally settings: more cases run
+with the reference revealed online or a load on the rig, each with its own tables.
 
 A unit is one case with one key combination: the optimal open-loop input on the design
 model (if any controller needs it), then every controller on the plant, all with the same
@@ -48,11 +50,10 @@ from ..ocp.continuation import solve_with_continuation, stage_configs
 from ..ocp.methods import transcribe
 from ..ocp.windows import solve_tracking
 from ..plant import build_plant
-from ..plant.base import PLANTS
+from ..plant.base import PLANTS, sensor_noise
 from ..control.references import band_limited_reference
 from ..control.timing import time_command
 from ..plugins import load_plugins
-from ..plant.base import sensor_noise
 from .. import io
 from . import executors
 from .draws import MAX_DRAWS, DrawsSpec, centers, draw
@@ -62,6 +63,12 @@ from .calibration import (DEFAULT_PARAMS, calibrate, output_scale, recording_col
                           recording_of)
 
 NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+def _checked_name(v: str, names: str) -> str:
+    if not NAME.match(v):
+        raise ValueError(f"letters, digits, '_', '-', '.' only (it names {names})")
+    return v
 
 
 class _Spec(BaseModel):
@@ -101,8 +108,8 @@ class Case(_Spec):
     @model_validator(mode="after")
     def _one_reference(self):
         if (self.frequency_Hz is None) == (self.random is None):
-            raise ValueError("each case needs frequency_Hz (a sine) or random (a band-limited "
-                             "random reference), not both")
+            raise ValueError("each case needs one of frequency_Hz (a sine) and random (a "
+                             "band-limited random reference)")
         if self.random is not None and (self.periods or self.amplitude_m):
             raise ValueError("periods and amplitude_m: only with frequency_Hz (a random "
                              "reference has duration_s and rms_m)")
@@ -155,9 +162,7 @@ class SettingSpec(_Spec):
     @field_validator("name")
     @classmethod
     def _name(cls, v):
-        if not NAME.match(v):
-            raise ValueError("letters, digits, '_', '-', '.' only (it names tables and runs)")
-        return v
+        return _checked_name(v, "tables and runs")
 
 
 class RealTimeSpec(_Spec):
@@ -238,9 +243,7 @@ class ExperimentSpec(_Spec):
     @field_validator("name")
     @classmethod
     def _name(cls, v):
-        if not NAME.match(v):
-            raise ValueError("letters, digits, '_', '-', '.' only (it names the results folder)")
-        return v
+        return _checked_name(v, "the results folder")
 
     @field_validator("paper")
     @classmethod
