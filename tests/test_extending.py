@@ -154,3 +154,16 @@ def test_plugins_named_by_the_environment_register_before_the_cli_reads_anything
                    PYTHONPATH=f"{tmp_path}{os.pathsep}{env['PYTHONPATH']}")
         assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
         assert f"HOCP_PLUGINS: cannot import '{name}'" in proc.stderr
+
+
+def test_a_plant_without_disturbance_inputs_takes_none(toy_dir):
+    """The toy declares no ``disturbances``: its step takes an empty d, a zero load is
+    accepted and changes nothing, a nonzero one is refused in one line."""
+    from hysteresis_ocp.errors import InputError
+    p = build_plant(load_config(toy_dir / "toy.yaml"))
+    assert p.disturbances == () and p.step_function.numel_in(3) == 0
+    u = 0.3 * np.ones(20)
+    np.testing.assert_array_equal(p.simulate(u, disturbance=np.zeros(20))["y"],
+                                  p.simulate(u)["y"])
+    with pytest.raises(InputError, match="disturbance: plant type .* has no disturbance input"):
+        p.simulate(u, disturbance=np.ones(20))
