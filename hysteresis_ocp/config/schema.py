@@ -449,6 +449,60 @@ class InversePI(Section):
     K_I_per_s: float = bounded(0, 1e6, "integral gain, m per (m s) of error", default=2930.0)
 
 
+class MPCWeights(Section):
+    """The receding-horizon cost, J = sum_j dt (Q e_j^2 + R u_j^2 + Rd (u_j - u_j-1)^2)
+    over the horizon's samples, e_j the predicted measured displacement minus the
+    reference (m), u_j the DAC command (V)."""
+
+    Q_per_m2_s: float = bounded(0, 1e30, "tracking weight, 1/(m^2 s); > 0; at most 1e30",
+                                low_open=True, default=1e12)
+    R_per_V2_s: float = bounded(0, 1e30, "input weight, 1/(V^2 s); at most 1e30", default=0.0)
+    Rd_per_V2_s: float = bounded(0, 1e30, "weight on the command's change between samples, "
+                                 "1/(V^2 s); at most 1e30", default=1e-3)
+
+
+class MPCObserver(Section):
+    """The observer's noise model, from which its steady Kalman gain is computed on the
+    prediction model linearized at the operating point: the measured displacement is the
+    model's plus an integrating output disturbance d, y_meas = h(x) + d + v."""
+
+    input_noise_V_rms: float = bounded(0, 10, "process noise entering like the DAC command, "
+                                       "V rms per sample; at most the DAC's 10 V",
+                                       default=0.01)
+    disturbance_step_m_rms: float = bounded(0, 1e-3, "random-walk step of d, m rms per "
+                                            "sample; at most 1 mm", low_open=True,
+                                            default=2e-7)
+    measurement_noise_m_rms: float = bounded(0, 1e-3, "measurement noise v, m rms; at most "
+                                             "1 mm", low_open=True, default=1e-8)
+
+
+class MPC(Section):
+    """Receding-horizon control (controller mpc): a condensed tracking QP on the design
+    model over the horizon, one Gauss-Newton step per update from the shifted plan, the
+    state from an observer on the measurement (docs/control.md)."""
+
+    horizon_samples: int = Field(20, ge=2, le=200, description="prediction horizon N, "
+                                 "rig samples (the loop previews the reference this far)")
+    update_interval_samples: int = Field(5, ge=1, le=200, description="samples between "
+                                         "updates M (the plan is played in between); the "
+                                         "update rate is the sample rate over M")
+    substeps: int = Field(1, ge=1, le=64, description="numerics.substeps of the observer's "
+                          "and the prediction's design model (the same equations, a cheaper "
+                          "discretization than the design's own)")
+    solver: Literal["daqp", "qrqp", "osqp", "qpoases"] = Field(
+        "daqp", description="the QP solver (CasADi conic plugin)")
+    weights: MPCWeights = MPCWeights()
+    observer: MPCObserver = MPCObserver()
+
+    @model_validator(mode="after")
+    def _update_within_horizon(self):
+        if self.update_interval_samples > self.horizon_samples:
+            raise ValueError(f"update_interval_samples: {self.update_interval_samples} is "
+                             f"beyond horizon_samples {self.horizon_samples} (the plan "
+                             "would run out between updates)")
+        return self
+
+
 class Control(Section):
     """Feedback on the rig (Section 4): the PI controller and the perturbation loop (33)."""
 
@@ -457,6 +511,7 @@ class Control(Section):
         None, description="gains of the perturbation loop (33)-(34) of the controllers "
         "that add feedback to an optimal feedforward (hybrid); default: control.pi's")
     inverse_pi: InversePI = InversePI()
+    mpc: MPC = MPC()
 
 
 class PlantConfig(Section):

@@ -12,6 +12,7 @@ module that calls :func:`register` (docs/extending.md).
 ``open_loop``   the optimal input u* alone
 ``hybrid``      u* plus the PI perturbation (33)-(34) about the nominal predicted measurement
 ``inverse_pi``  the design model's inverse compensator with a PI around it (``inverse_pi``)
+``mpc``         receding-horizon control on the design model with an observer (``mpc``)
 ==============  =========================================================================
 """
 from __future__ import annotations
@@ -82,6 +83,11 @@ class Controller:
     def preview(self, model) -> int:
         """How many samples ahead of t_k ``command`` reads the output fed back about
         (``y_next`` = y*_k+1..y*_k+P, a column of P values; 1: one value, y*_k+1)."""
+        return 1
+
+    def update_interval(self, model) -> int:
+        """Samples between the controller's updates (its expensive computation); the
+        loop still calls ``command`` every sample. 1: every sample."""
         return 1
 
     def initial_state(self, model) -> np.ndarray:

@@ -77,18 +77,24 @@ def operating_point(act: Plant, settle_s: float = 0.02) -> np.ndarray:
     return act.simulate(np.zeros(n), s0=prep.state, noise=np.zeros((2, n))).state if n else prep.state
 
 
+def step_jacobians(act: Plant, state: np.ndarray, u: float = 0.0) -> tuple:
+    """(A, B, Cs, Du): the Jacobians of ``act``'s sample step (s_k, u_k) -> (s_k+1,
+    y_meas at t_k+1) at ``state`` and the DAC voltage ``u``, numpy (noise zero)."""
+    s, v = ca.MX.sym("s", act.layout.size), ca.MX.sym("u")
+    s_next, out = act.step_function(s, v, ca.DM.zeros(2))
+    y = out[act.outputs.index("y_meas")]
+    jac = ca.Function("plant_step_jacobians", [s, v], [ca.jacobian(s_next, s), ca.jacobian(s_next, v),
+                                      ca.jacobian(y, s), ca.jacobian(y, v)])
+    return tuple(np.array(m) for m in jac(state, u))
+
+
 def linearize(cfg: PlantConfig, state: np.ndarray | None = None) -> DiscreteLinearization:
     """Jacobians of the plant step of ``cfg`` (unquantized, uncompiled) at ``state``
     (default :func:`operating_point`) and zero DAC voltage."""
     act = build_plant(cfg, quantize=False, compiled=False)
     if state is None:
         state = operating_point(build_plant(cfg))
-    s, u = ca.MX.sym("s", act.layout.size), ca.MX.sym("u")
-    s_next, out = act.step_function(s, u, ca.DM.zeros(2))
-    y = out[act.outputs.index("y_meas")]
-    jac = ca.Function("plant_step_jacobians", [s, u], [ca.jacobian(s_next, s), ca.jacobian(s_next, u),
-                                      ca.jacobian(y, s), ca.jacobian(y, u)])
-    A, B, Cs, Du = (np.array(v) for v in jac(state, 0.0))
+    A, B, Cs, Du = step_jacobians(act, state)
     # Kernels far from their switching fields keep their fractions: rows of A equal to
     # the identity's (to 1e-8: relaxation times beyond 1e4 s) with no input. Their
     # eigenvalue 1 is not controllable through the loop, so they are dropped (their

@@ -1,0 +1,69 @@
+"""An observer of the design model from the rig's measurement alone: the model run with
+the applied command, an integrating output disturbance and output-error injection.
+
+The model is x_k+1 = f(x_k, u_k), its measured displacement h(x_k) (the plant's own step
+and sensor chain, unquantized). The rig's measurement is taken as
+
+    y_meas,k = h(x_k) + d_k + v_k,    d_k+1 = d_k + w_d,k,
+
+with v white (``measurement_noise_m_rms``), d a random walk (``disturbance_step_m_rms``
+per sample: what the model does not explain, slowly) and process noise entering like the
+DAC command (``input_noise_V_rms``). Each sample the innovation nu_k = y_meas,k - h(x_k) -
+d_k corrects the estimate, [x; d] += K nu_k, and the model predicts the next one with
+the command applied. K is the steady Kalman gain (filtered form) of that noise model on
+the model linearized at the operating point, from the discrete Riccati equation solved
+by the structure-preserving doubling algorithm.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def augmented(A: np.ndarray, C: np.ndarray):
+    """(A_a, C_a) of the state [x; d]: d constant, added to the output."""
+    n = A.shape[0]
+    Aa = np.zeros((n + 1, n + 1))
+    Aa[:n, :n], Aa[n, n] = A, 1.0
+    return Aa, np.hstack([np.ravel(C), [1.0]])[None, :]
+
+
+def noise_covariances(B: np.ndarray, input_noise: float, disturbance_step: float,
+                      measurement_noise: float):
+    """(W, V): the process covariance of [x; d] (input-like noise through B, the
+    disturbance's random walk) and the measurement's variance (SI)."""
+    b = np.ravel(B)
+    W = np.zeros((b.size + 1, b.size + 1))
+    W[:-1, :-1] = input_noise ** 2 * np.outer(b, b)
+    W[-1, -1] = disturbance_step ** 2
+    return W, np.array([[measurement_noise ** 2]])
+
+
+def filter_riccati(A: np.ndarray, C: np.ndarray, W: np.ndarray, V: np.ndarray,
+                   tol: float = 1e-13, max_iter: int = 200) -> np.ndarray:
+    """P, the steady predicted covariance: P = A P A' - A P C' (C P C' + V)^-1 C P A' + W,
+    by doubling (each iteration doubles the horizon of the Riccati recursion from 0)."""
+    Ak, Gk, Hk = A.T.copy(), C.T @ np.linalg.solve(V, C), W.copy()
+    eye = np.eye(A.shape[0])
+    for _ in range(max_iter):
+        S = np.linalg.solve(eye + Gk @ Hk, np.hstack([Ak, Gk]))
+        IA, IG = S[:, :A.shape[0]], S[:, A.shape[0]:]
+        H_next = Hk + Ak.T @ Hk @ IA
+        Gk, Ak = Gk + Ak @ IG @ Ak.T, Ak @ IA
+        done = np.max(np.abs(H_next - Hk)) <= tol * max(np.max(np.abs(H_next)), 1e-300)
+        Hk = 0.5 * (H_next + H_next.T)
+        if done:
+            return Hk
+    raise ArithmeticError("observer: the Riccati doubling did not converge "
+                          f"in {max_iter} iterations")
+
+
+def kalman_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, input_noise: float,
+                disturbance_step: float, measurement_noise: float):
+    """(K, P): the filtered steady Kalman gain of [x; d] (n + 1 values, per metre of
+    innovation) for the linearized model (A, B, h's row C) and the noise model of the
+    module, and the predicted covariance P."""
+    Aa, Ca = augmented(A, C)
+    W, V = noise_covariances(B, input_noise, disturbance_step, measurement_noise)
+    P = filter_riccati(Aa, Ca, W, V)
+    K = (P @ Ca.T / (Ca @ P @ Ca.T + V)).ravel()
+    return K, P
