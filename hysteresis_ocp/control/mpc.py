@@ -166,35 +166,73 @@ def qp_solver(model: MPCModel) -> ca.Function:
                                      "a": ca.Sparsity(0, model.N)}, opts)
 
 
-def update_function(model: MPCModel) -> ca.Function:
-    """mpc_update(x, d, plan, x_prep, y_free, r, u_prev) -> (plan, x_prep, y_free, flag):
-    one update at the corrected estimate (x, d): the QP step on the plan (warm: the
-    previous one shifted) about the prepared free response, then the preparation of the
-    next update (the estimate M samples ahead along the new plan and the free response
-    from there along the plan shifted by M). flag: the first command at the DAC bound."""
-    n, N, M, w = model.n, model.N, model.M, model.settings.weights
-    x, xp = ca.MX.sym("x", n), ca.MX.sym("x_prep", n)
+def base_size(model: MPCModel) -> int:
+    """Values of one prepared base: M states, N + M inputs, N + M measurements."""
+    return model.M * model.n + 2 * (model.N + model.M)
+
+
+def preparation_function(model: MPCModel) -> ca.Function:
+    """mpc_prepare(x, plan) -> base: the design model run from the estimate x at sample
+    k along the plan (held at its last value beyond it) to sample k + M, and on over
+    N + M samples: the states at k + M..k + 2M - 1, the inputs and the measurements
+    after each (the linearization base of the M samples from k + M). The expensive part
+    of the update: 2M + N model steps."""
+    n, N, M = model.n, model.N, model.M
+    x, plan = ca.MX.sym("x", n), ca.MX.sym("plan", N)
+    u = ca.vertcat(plan, ca.repmat(plan[N - 1], 2 * M, 1))
+    x_m, _ = rollout(model, x, u, M)
+    states, ys, xj = [], [], x_m
+    for j in range(N + M):
+        if j < M:
+            states.append(xj)
+        xj = model.plant.step_function(xj, u[M + j], ca.DM.zeros(2))[0]
+        ys.append(model.measure(xj) - model.y_remnant)
+    return ca.Function("mpc_prepare", [x, plan],
+                       [ca.vertcat(*states, u[M:2 * M + N], *ys)], ["x", "plan"], ["base"])
+
+
+def base_of(model: MPCModel, x0: np.ndarray, plan: np.ndarray) -> np.ndarray:
+    """The prepared base from x0 along plan, numpy (``preparation_function``)."""
+    return np.array(preparation_function(model)(x0, plan)).ravel()
+
+
+def window_function(model: MPCModel) -> ca.Function:
+    """mpc_window(j, base) -> (x_b, u_b, y_b): the base's state at its j-th sample and
+    its N inputs and measurements from there (j = 0..M-1)."""
+    n, N, M = model.n, model.N, model.M
+    base = ca.MX.sym("base", base_size(model))
+    cases = []
+    for j in range(M):
+        u0, y0 = M * n, M * n + N + M
+        cases.append(ca.Function(f"mpc_window_{j}", [base],
+                                 [base[j * n:(j + 1) * n], base[u0 + j:u0 + j + N],
+                                  base[y0 + j:y0 + j + N]]))
+    return ca.Function.conditional("mpc_window", cases, cases[-1])
+
+
+def feedback_function(model: MPCModel) -> ca.Function:
+    """mpc_feedback(x, d, plan, x_b, u_b, y_b, r, u_prev) -> (plan, flag): the QP step on
+    the plan at the corrected estimate (x, d), the predicted measurements linearized
+    about the base (x_b, u_b, y_b) by Phi and G. flag: the first command at the DAC
+    bound."""
+    n, N, w = model.n, model.N, model.settings.weights
+    x, x_b = ca.MX.sym("x", n), ca.MX.sym("x_b", n)
     d, u_prev = ca.MX.sym("d"), ca.MX.sym("u_prev")
-    plan, y_free, r = ca.MX.sym("plan", N), ca.MX.sym("y_free", N), ca.MX.sym("r", N)
-    y_pred = y_free + ca.mtimes(ca.DM(model.Phi), x - xp) + d
+    plan, u_b, y_b, r = (ca.MX.sym(k, N) for k in ("plan", "u_b", "y_b", "r"))
+    G = ca.DM(model.G)
+    y_pred = y_b + ca.mtimes(ca.DM(model.Phi), x - x_b) + ca.mtimes(G, plan - u_b) + d
     D = np.eye(N) - np.eye(N, k=-1)
     first = ca.vertcat(u_prev, ca.DM.zeros(N - 1))
-    dt = model.plant.dt
-    g = 2 * dt * (w.Q_per_m2_s * ca.mtimes(ca.DM(model.G.T), y_pred - r) + w.R_per_V2_s * plan
-                  + w.Rd_per_V2_s * ca.mtimes(ca.DM(D.T), ca.mtimes(ca.DM(D), plan) - first))
+    g = 2 * model.plant.dt * (
+        w.Q_per_m2_s * ca.mtimes(G.T, y_pred - r) + w.R_per_V2_s * plan
+        + w.Rd_per_V2_s * ca.mtimes(ca.DM(D.T), ca.mtimes(ca.DM(D), plan) - first))
     ub = model.u_bound
     delta = qp_solver(model)(h=ca.DM(model.hessian), g=g, lbx=-ub - plan, ubx=ub - plan)["x"]
     new = ca.fmin(ca.fmax(plan + delta, -ub), ub)     # the solver's tolerance, not a change
-    x_m, _ = rollout(model, x, new, M)
-    warm = ca.vertcat(new[M:], ca.repmat(new[N - 1], M, 1))
-    flag = ca.fabs(new[0]) >= ub * (1 - 1e-9)
-    args = [x, d, plan, xp, y_free, r, u_prev]
-    names = ["x", "d", "plan", "x_prep", "y_free", "r", "u_prev"]
-    outs = ["plan_next", "x_prep_next", "y_free_next", "flag"]
-    update = ca.Function("mpc_update", args, [new, x_m, rollout(model, x_m, warm, N)[1], flag],
-                         names, outs)
-    keep = ca.Function("mpc_keep", args, [plan, xp, y_free, 0], names, outs)
-    return update, keep
+    return ca.Function("mpc_feedback", [x, d, plan, x_b, u_b, y_b, r, u_prev],
+                       [new, ca.fabs(new[0]) >= ub * (1 - 1e-9)],
+                       ["x", "d", "plan", "x_b", "u_b", "y_b", "r", "u_prev"],
+                       ["plan_next", "flag"])
 
 
 class MPC(Controller):
@@ -217,30 +255,49 @@ class MPC(Controller):
         return model.M
 
     def state_size(self, model: MPCModel) -> int:
-        return 2 * model.n + 2 * model.N + 3
+        return model.n + 1 + model.N + 2 * base_size(model) + 2
 
     def initial_state(self, model: MPCModel) -> np.ndarray:
-        """[x_hat; d_hat; plan; x_prep; y_free; counter; last command]: the design's
-        state after the protocol, no disturbance, a zero plan and its free response."""
-        y_free = np.array(free_response(model)(model.x0, np.zeros(model.N))).ravel()
-        return np.concatenate([model.x0, [0.0], np.zeros(model.N), model.x0, y_free, [0.0, 0.0]])
+        """[x_hat; d_hat; plan; base in use; base prepared; counter; last command]: the
+        design's state after the protocol, no disturbance, a zero plan, and as the
+        prepared base the model's rest from sample 0 (taken into use at sample 0)."""
+        x0, N, M = model.x0, model.N, model.M
+        states, ys = [], []
+        x = x0
+        step = model.plant.step_function
+        for j in range(N + M):
+            if j < M:
+                states.append(np.array(x).ravel())
+            x = step(x, 0.0, np.zeros(2))[0]
+            ys.append(float(model.measure(x)) - model.y_remnant)
+        base0 = np.concatenate([*states, np.zeros(N + M), ys])
+        return np.concatenate([x0, [0.0], np.zeros(N), base0, base0, [0.0, 0.0]])
 
     def command(self, y_star, y_next, y_meas, u_ff, state, gains: PIGains, dt: float,
                 model: MPCModel):
-        n, N, M = model.n, model.N, model.M
-        cut = np.cumsum([0, n, 1, N, n, N, 1, 1])
-        x, d, plan, xp, y_free, count, u_prev = (state[a:b] for a, b in zip(cut[:-1], cut[1:]))
+        n, N, M, nb = model.n, model.N, model.M, base_size(model)
+        cut = np.cumsum([0, n, 1, N, nb, nb, 1, 1])
+        x, d, plan, base, prepared, count, u_prev = (state[a:b] for a, b in zip(cut[:-1], cut[1:]))
         # the observer's correction by this sample's measurement
         nu = y_meas - (model.measure(x) - model.y_remnant) - d
         x, d = x + ca.DM(model.gain[:n]) * nu, d + model.gain[n] * nu
-        update, keep = update_function(model)
-        branch = ca.Function.conditional("mpc_branch", [update], keep)
-        plan, xp, y_free, flag = branch(count, x, d, plan, xp, y_free, y_next, u_prev)
+        # every M samples the base prepared over the last M samples comes into use
+        start = count == 0
+        base = ca.if_else(start, prepared, base)
+        x_b, u_b, y_b = window_function(model)(count, base)
+        plan, flag = feedback_function(model)(x, d, plan, x_b, u_b, y_b, y_next, u_prev)
         u = plan[0]
+        # and the next base is prepared from here along the new plan (on a board: over
+        # the next M samples, beside the feedback)
+        prepare_or_keep = ca.Function.conditional(
+            "mpc_prepare_now", [preparation_function(model)],
+            ca.Function("mpc_keep", [ca.MX.sym("x", n), ca.MX.sym("plan", N)],
+                        [ca.MX.zeros(nb)]))
+        prepared = ca.if_else(start, prepare_or_keep(count, x, plan), prepared)
         # the observer's prediction with the command applied
         x_next = model.plant.step_function(x, u, ca.DM.zeros(2))[0]
         count_next = ca.if_else(count + 1 >= M, 0, count + 1)
-        state_next = ca.vertcat(x_next, d, plan[1:], plan[N - 1], xp, y_free, count_next, u)
+        state_next = ca.vertcat(x_next, d, plan[1:], plan[N - 1], base, prepared, count_next, u)
         return u_ff + u, y_star - y_meas, state_next, flag
 
     def config_gains(self, cfg) -> PIGains:
