@@ -152,10 +152,21 @@ def rollout(model: MPCModel, x, plan, n: int):
     return x, ca.vertcat(*y)
 
 
-def free_response(model: MPCModel) -> ca.Function:
-    """free_response(x, plan) -> the N measurements after x along the plan (m)."""
-    x, plan = ca.MX.sym("x", model.n), ca.MX.sym("plan", model.N)
-    return ca.Function("free_response", [x, plan], [rollout(model, x, plan, model.N)[1]])
+def correct(model: MPCModel, x, d, y_meas):
+    """The observer's correction by a measurement (m, relative to the remnant): [x; d] +=
+    K (y_meas - h(x) - d) (``control.observer``)."""
+    nu = y_meas - (model.measure(x) - model.y_remnant) - d
+    return x + ca.DM(model.gain[:model.n]) * nu, d + model.gain[model.n] * nu
+
+
+def observer_function(model: MPCModel) -> ca.Function:
+    """mpc_observer(x, d, y_meas, u) -> (x_next, d_next, x_corrected): one sample of the
+    observer, its correction by y_meas and the model's prediction with u applied."""
+    x, d, y, u = ca.MX.sym("x", model.n), ca.MX.sym("d"), ca.MX.sym("y_meas"), ca.MX.sym("u")
+    xc, dc = correct(model, x, d, y)
+    x_next = model.plant.step_function(xc, u, ca.DM.zeros(2))[0]
+    return ca.Function("mpc_observer", [x, d, y, u], [x_next, dc, xc],
+                       ["x", "d", "y_meas", "u"], ["x_next", "d_next", "x_corrected"])
 
 
 def qp_solver(model: MPCModel) -> ca.Function:
@@ -189,11 +200,6 @@ def preparation_function(model: MPCModel) -> ca.Function:
         ys.append(model.measure(xj) - model.y_remnant)
     return ca.Function("mpc_prepare", [x, plan],
                        [ca.vertcat(*states, u[M:2 * M + N], *ys)], ["x", "plan"], ["base"])
-
-
-def base_of(model: MPCModel, x0: np.ndarray, plan: np.ndarray) -> np.ndarray:
-    """The prepared base from x0 along plan, numpy (``preparation_function``)."""
-    return np.array(preparation_function(model)(x0, plan)).ravel()
 
 
 def window_function(model: MPCModel) -> ca.Function:
@@ -278,9 +284,7 @@ class MPC(Controller):
         n, N, M, nb = model.n, model.N, model.M, base_size(model)
         cut = np.cumsum([0, n, 1, N, nb, nb, 1, 1])
         x, d, plan, base, prepared, count, u_prev = (state[a:b] for a, b in zip(cut[:-1], cut[1:]))
-        # the observer's correction by this sample's measurement
-        nu = y_meas - (model.measure(x) - model.y_remnant) - d
-        x, d = x + ca.DM(model.gain[:n]) * nu, d + model.gain[n] * nu
+        x, d = correct(model, x, d, y_meas)
         # every M samples the base prepared over the last M samples comes into use
         start = count == 0
         base = ca.if_else(start, prepared, base)
