@@ -469,11 +469,15 @@ class MPCObserver(Section):
     input_noise_V_rms: float = bounded(0, 10, "process noise entering like the DAC command, "
                                        "V rms per sample; at most the DAC's 10 V",
                                        default=0.01)
-    disturbance_step_m_rms: float = bounded(0, 1e-3, "random-walk step of d, m rms per "
-                                            "sample; at most 1 mm", low_open=True,
+    disturbance_step_m_rms: float = bounded(0, 1e-3, "random-walk step of d (order 1, m) "
+                                            "or of its slope (order 2, m per sample), rms "
+                                            "per sample; at most 1 mm", low_open=True,
                                             default=2e-7)
     measurement_noise_m_rms: float = bounded(0, 1e-3, "measurement noise v, m rms; at most "
                                              "1 mm", low_open=True, default=1e-8)
+    disturbance_order: int = Field(1, ge=1, le=2, description="1: d a random walk, held "
+                                   "over the horizon; 2: a ramp whose slope is the random "
+                                   "walk (m per sample), extrapolated over the horizon")
 
 
 class MPC(Section):
@@ -483,7 +487,7 @@ class MPC(Section):
 
     horizon_samples: int = Field(20, ge=2, le=200, description="prediction horizon N, "
                                  "rig samples (the loop previews the reference this far)")
-    update_interval_samples: int = Field(5, ge=1, le=200, description="samples between "
+    update_interval_samples: int = Field(10, ge=1, le=200, description="samples between "
                                          "updates M (the plan is played in between); the "
                                          "update rate is the sample rate over M")
     substeps: int = Field(1, ge=1, le=64, description="numerics.substeps of the observer's "

@@ -41,7 +41,7 @@ from ..plant.base import Plant, build_plant
 from ..plant.protocol import prepare
 from .controllers import Controller, register
 from .design import operating_point, step_jacobians
-from .observer import kalman_gain
+from .observer import disturbance_model, kalman_gain
 from .pi import PIGains
 
 SOLVER_OPTIONS = {
@@ -74,6 +74,11 @@ class MPCModel:
     @property
     def n(self) -> int:
         return self.x0.size
+
+    @property
+    def p(self) -> int:
+        """The disturbance's order (its states: d and, for 2, its slope)."""
+        return self.settings.observer.disturbance_order
 
     @property
     def N(self) -> int:
@@ -135,7 +140,7 @@ def build_model(design: Plant, settings) -> MPCModel:
     C = np.array(ca.Function("h_jacobian", [s], [ca.jacobian(measure(s), s)])(prep.state))
     ob = settings.observer
     K, _ = kalman_gain(A, B, C, ob.input_noise_V_rms, ob.disturbance_step_m_rms,
-                       ob.measurement_noise_m_rms)
+                       ob.measurement_noise_m_rms, ob.disturbance_order)
     G, Phi = sensitivities(A, B, C, settings.horizon_samples)
     return MPCModel(settings, act, measure, np.array(prep.state, float),
                     float(prep.y_meas_remnant), K, G, Phi,
@@ -154,18 +159,21 @@ def rollout(model: MPCModel, x, plan, n: int):
 
 def correct(model: MPCModel, x, d, y_meas):
     """The observer's correction by a measurement (m, relative to the remnant): [x; d] +=
-    K (y_meas - h(x) - d) (``control.observer``)."""
-    nu = y_meas - (model.measure(x) - model.y_remnant) - d
-    return x + ca.DM(model.gain[:model.n]) * nu, d + model.gain[model.n] * nu
+    K (y_meas - h(x) - d[0]) (``control.observer``); d: the disturbance's p states."""
+    nu = y_meas - (model.measure(x) - model.y_remnant) - d[0]
+    return x + ca.DM(model.gain[:model.n]) * nu, d + ca.DM(model.gain[model.n:]) * nu
 
 
 def observer_function(model: MPCModel) -> ca.Function:
     """mpc_observer(x, d, y_meas, u) -> (x_next, d_next, x_corrected): one sample of the
-    observer, its correction by y_meas and the model's prediction with u applied."""
-    x, d, y, u = ca.MX.sym("x", model.n), ca.MX.sym("d"), ca.MX.sym("y_meas"), ca.MX.sym("u")
+    observer, its correction by y_meas and the model's prediction with u applied (the
+    disturbance's p states advanced by ``observer.disturbance_model``)."""
+    x, d = ca.MX.sym("x", model.n), ca.MX.sym("d", model.p)
+    y, u = ca.MX.sym("y_meas"), ca.MX.sym("u")
     xc, dc = correct(model, x, d, y)
     x_next = model.plant.step_function(xc, u, ca.DM.zeros(2))[0]
-    return ca.Function("mpc_observer", [x, d, y, u], [x_next, dc, xc],
+    return ca.Function("mpc_observer", [x, d, y, u],
+                       [x_next, ca.mtimes(ca.DM(disturbance_model(model.p)), dc), xc],
                        ["x", "d", "y_meas", "u"], ["x_next", "d_next", "x_corrected"])
 
 
@@ -223,10 +231,13 @@ def feedback_function(model: MPCModel) -> ca.Function:
     bound."""
     n, N, w = model.n, model.N, model.settings.weights
     x, x_b = ca.MX.sym("x", n), ca.MX.sym("x_b", n)
-    d, u_prev = ca.MX.sym("d"), ca.MX.sym("u_prev")
+    d, u_prev = ca.MX.sym("d", model.p), ca.MX.sym("u_prev")
     plan, u_b, y_b, r = (ca.MX.sym(k, N) for k in ("plan", "u_b", "y_b", "r"))
     G = ca.DM(model.G)
-    y_pred = y_b + ca.mtimes(ca.DM(model.Phi), x - x_b) + ca.mtimes(G, plan - u_b) + d
+    # the disturbance over the horizon: held (order 1) or extrapolated along its slope
+    ahead = np.vander(np.arange(1, N + 1), model.p, increasing=True)
+    y_pred = (y_b + ca.mtimes(ca.DM(model.Phi), x - x_b) + ca.mtimes(G, plan - u_b)
+              + ca.mtimes(ca.DM(ahead), d))
     D = np.eye(N) - np.eye(N, k=-1)
     first = ca.vertcat(u_prev, ca.DM.zeros(N - 1))
     g = 2 * model.plant.dt * (
@@ -261,7 +272,7 @@ class MPC(Controller):
         return model.M
 
     def state_size(self, model: MPCModel) -> int:
-        return model.n + 1 + model.N + 2 * base_size(model) + 2
+        return model.n + model.p + model.N + 2 * base_size(model) + 2
 
     def initial_state(self, model: MPCModel) -> np.ndarray:
         """[x_hat; d_hat; plan; base in use; base prepared; counter; last command]: the
@@ -277,12 +288,12 @@ class MPC(Controller):
             x = step(x, 0.0, np.zeros(2))[0]
             ys.append(float(model.measure(x)) - model.y_remnant)
         base0 = np.concatenate([*states, np.zeros(N + M), ys])
-        return np.concatenate([x0, [0.0], np.zeros(N), base0, base0, [0.0, 0.0]])
+        return np.concatenate([x0, np.zeros(model.p), np.zeros(N), base0, base0, [0.0, 0.0]])
 
     def command(self, y_star, y_next, y_meas, u_ff, state, gains: PIGains, dt: float,
                 model: MPCModel):
         n, N, M, nb = model.n, model.N, model.M, base_size(model)
-        cut = np.cumsum([0, n, 1, N, nb, nb, 1, 1])
+        cut = np.cumsum([0, n, model.p, N, nb, nb, 1, 1])
         x, d, plan, base, prepared, count, u_prev = (state[a:b] for a, b in zip(cut[:-1], cut[1:]))
         x, d = correct(model, x, d, y_meas)
         # every M samples the base prepared over the last M samples comes into use
@@ -300,6 +311,7 @@ class MPC(Controller):
         prepared = ca.if_else(start, prepare_or_keep(count, x, plan), prepared)
         # the observer's prediction with the command applied
         x_next = model.plant.step_function(x, u, ca.DM.zeros(2))[0]
+        d = ca.mtimes(ca.DM(disturbance_model(model.p)), d)
         count_next = ca.if_else(count + 1 >= M, 0, count + 1)
         state_next = ca.vertcat(x_next, d, plan[1:], plan[N - 1], base, prepared, count_next, u)
         return u_ff + u, y_star - y_meas, state_next, flag

@@ -4,13 +4,16 @@ the applied command, an integrating output disturbance and output-error injectio
 The model is x_k+1 = f(x_k, u_k), its measured displacement h(x_k) (the plant's own step
 and sensor chain, unquantized). The rig's measurement is taken as
 
-    y_meas,k = h(x_k) + d_k + v_k,    d_k+1 = d_k + w_d,k,
+    y_meas,k = h(x_k) + d_k + v_k,    d_k+1 = d_k + w_d,k          (order 1)
+                                      d_k+1 = d_k + s_k, s_k+1 = s_k + w_d,k   (order 2)
 
-with v white (``measurement_noise_m_rms``), d a random walk (``disturbance_step_m_rms``
-per sample: what the model does not explain, slowly) and process noise entering like the
-DAC command (``input_noise_V_rms``). Each sample the innovation nu_k = y_meas,k - h(x_k) -
-d_k corrects the estimate, [x; d] += K nu_k, and the model predicts the next one with
-the command applied. K is the steady Kalman gain (filtered form) of that noise model on
+with v white (``measurement_noise_m_rms``), d a random walk or a ramp whose slope is one
+(``disturbance_step_m_rms`` per sample: what the model does not explain) and process
+noise entering like the DAC command (``input_noise_V_rms``). Each sample the innovation
+nu_k = y_meas,k - h(x_k) - d_k corrects the estimate, [x; d (; s)] += K nu_k, and the
+model predicts the next one with the command applied. A ramp is what a disturbance that
+follows the reference's motion looks like over a few samples; the prediction then
+extrapolates it instead of holding it. K is the steady Kalman gain (filtered form) of that noise model on
 the model linearized at the operating point, from the discrete Riccati equation solved
 by the structure-preserving doubling algorithm.
 """
@@ -19,21 +22,26 @@ from __future__ import annotations
 import numpy as np
 
 
-def augmented(A: np.ndarray, C: np.ndarray):
-    """(A_a, C_a) of the state [x; d]: d constant, added to the output."""
+def disturbance_model(order: int) -> np.ndarray:
+    """The disturbance's transition (order x order): an integrator chain, d first."""
+    return np.eye(order) + np.eye(order, k=1)
+
+
+def augmented(A: np.ndarray, C: np.ndarray, order: int = 1):
+    """(A_a, C_a) of the state [x; d (; its slope)]: d added to the output."""
     n = A.shape[0]
-    Aa = np.zeros((n + 1, n + 1))
-    Aa[:n, :n], Aa[n, n] = A, 1.0
-    return Aa, np.hstack([np.ravel(C), [1.0]])[None, :]
+    Aa = np.zeros((n + order, n + order))
+    Aa[:n, :n], Aa[n:, n:] = A, disturbance_model(order)
+    return Aa, np.hstack([np.ravel(C), [1.0], np.zeros(order - 1)])[None, :]
 
 
 def noise_covariances(B: np.ndarray, input_noise: float, disturbance_step: float,
-                      measurement_noise: float):
-    """(W, V): the process covariance of [x; d] (input-like noise through B, the
-    disturbance's random walk) and the measurement's variance (SI)."""
+                      measurement_noise: float, order: int = 1):
+    """(W, V): the process covariance of the augmented state (input-like noise through
+    B, the random walk of the disturbance's last state) and the measurement's variance."""
     b = np.ravel(B)
-    W = np.zeros((b.size + 1, b.size + 1))
-    W[:-1, :-1] = input_noise ** 2 * np.outer(b, b)
+    W = np.zeros((b.size + order, b.size + order))
+    W[:b.size, :b.size] = input_noise ** 2 * np.outer(b, b)
     W[-1, -1] = disturbance_step ** 2
     return W, np.array([[measurement_noise ** 2]])
 
@@ -58,12 +66,12 @@ def filter_riccati(A: np.ndarray, C: np.ndarray, W: np.ndarray, V: np.ndarray,
 
 
 def kalman_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, input_noise: float,
-                disturbance_step: float, measurement_noise: float):
-    """(K, P): the filtered steady Kalman gain of [x; d] (n + 1 values, per metre of
-    innovation) for the linearized model (A, B, h's row C) and the noise model of the
-    module, and the predicted covariance P."""
-    Aa, Ca = augmented(A, C)
-    W, V = noise_covariances(B, input_noise, disturbance_step, measurement_noise)
+                disturbance_step: float, measurement_noise: float, order: int = 1):
+    """(K, P): the filtered steady Kalman gain of the augmented state (n + order values,
+    per metre of innovation) for the linearized model (A, B, h's row C) and the noise
+    model of the module, and the predicted covariance P."""
+    Aa, Ca = augmented(A, C, order)
+    W, V = noise_covariances(B, input_noise, disturbance_step, measurement_noise, order)
     P = filter_riccati(Aa, Ca, W, V)
     K = (P @ Ca.T / (Ca @ P @ Ca.T + V)).ravel()
     return K, P
