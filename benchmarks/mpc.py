@@ -1,7 +1,7 @@
 """Controller mpc's compute against its real-time budget: CPU time of its Functions alone
 (CasADi's VM around the compiled design-model step and the QP solver's C code), each
-call timed singly through a FunctionBuffer (no DM conversion), at the states of a
-design-model run under a 2 V, 500 Hz DAC sine.
+call timed through a FunctionBuffer (no DM conversion; the median of 5 evaluations at
+the same arguments), at the states of a design-model run under a 2 V, 500 Hz DAC sine.
 
 Per sample: the observer (correction and the model's step) and the feedback (the QP
 about the prepared base); per update: the preparation (2M + N model steps). An update
@@ -25,8 +25,10 @@ from hysteresis_ocp.control import mpc
 from hysteresis_ocp.plant import build_plant
 
 
-def timed(f, *args) -> float:
-    """CPU seconds of one evaluation of ``f`` at ``args`` (numpy), in place."""
+def timed(f, *args, repeat: int = 5) -> float:
+    """CPU seconds of one evaluation of ``f`` at ``args`` (numpy), in place: the median
+    of ``repeat`` evaluations (what a shared machine's interruptions add removed; the
+    variation from state to state stays, one figure per state)."""
     buf, run = f.buffer()
     ins = [np.ascontiguousarray(np.atleast_1d(np.asarray(a, float))) for a in args]
     outs = [np.zeros(f.numel_out(j)) for j in range(f.n_out())]
@@ -35,9 +37,12 @@ def timed(f, *args) -> float:
     for j, o in enumerate(outs):
         buf.set_res(j, memoryview(o))
     run()                                             # warm the memory
-    t0 = time.process_time()
-    run()
-    return time.process_time() - t0
+    times = []
+    for _ in range(repeat):
+        t0 = time.process_time()
+        run()
+        times.append(time.process_time() - t0)
+    return float(np.median(times))
 
 
 def main() -> None:

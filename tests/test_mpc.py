@@ -15,6 +15,7 @@ from hysteresis_ocp.config.loader import validate_config
 from hysteresis_ocp.config.schema import PlantConfig
 from hysteresis_ocp.control import ClosedLoop
 from hysteresis_ocp.control import mpc
+from hysteresis_ocp.control.closed_loop import preview_window
 from hysteresis_ocp.control.observer import augmented, filter_riccati, kalman_gain, noise_covariances
 from hysteresis_ocp.plant import build_plant
 
@@ -94,14 +95,12 @@ def test_unconstrained_mpc_is_the_finite_horizon_lq_law(linear):
     res = loop.run(r, controller="mpc", design=design)
     u = res["u"][:-1]
     assert np.max(np.abs(u)) < 0.5 * cfg.rig.dac.range_V          # no bound active
-    x, window = np.zeros(3), mpc.preview_window if hasattr(mpc, "preview_window") else None
-    from hysteresis_ocp.control.closed_loop import preview_window
-    R = preview_window(r, N)
+    x, R = np.zeros(3), preview_window(r, N)
     lq = np.zeros(n)
     for k in range(n):
         lq[k] = lq_first_command(A, B, C, x, u[k - 1] if k else 0.0, R[:, k], rig.dt)
         x = A @ x + B * u[k]
-    assert np.max(np.abs(u - lq)) <= 1e-7 * np.max(np.abs(lq))
+    assert np.max(np.abs(u - lq)) <= 1e-9 * np.max(np.abs(lq))
     assert np.max(np.abs(u)) > 0.05                                 # it did track
 
 
@@ -199,3 +198,26 @@ def test_observer_converges_on_the_design_model(design_model):
         x, d, xc = obs0(x, d, y_meas[k], u[k])
         x, d = np.array(x).ravel(), float(d)
     assert abs(float(m.measure(xc)) - m.y_remnant - y_meas[100]) > 0.9 * offset
+
+
+def test_hocp_track_runs_mpc_with_the_outputs_of_the_other_controllers(tmp_path):
+    """``hocp track --controller mpc`` writes what ``--controller pi`` does: the same
+    table columns and summary keys; its commands stay within the DAC range."""
+    import json
+    import subprocess
+
+    from hysteresis_ocp import io
+    outs = {}
+    for name in ("pi", "mpc"):
+        out = tmp_path / name
+        proc = subprocess.run([sys.executable, "-m", "hysteresis_ocp.cli.main", "track",
+                               "--controller", name, "--config", "oty77-rod.yaml",
+                               "--freq", "1000", "--periods", "2", "--out", str(out), "--quiet"],
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        outs[name] = (io.read_table(out / "track.csv"), json.loads((out / "summary.json").read_text()))
+    (t_pi, s_pi), (t_mpc, s_mpc) = outs["pi"], outs["mpc"]
+    assert set(t_pi) == set(t_mpc) and set(s_pi) == set(s_mpc)
+    assert s_mpc["controller"] == "mpc" and s_mpc["percent_rms_error_measured"] < \
+        s_pi["percent_rms_error_measured"]
+    assert np.nanmax(np.abs(t_mpc["u_V"])) <= 10.0

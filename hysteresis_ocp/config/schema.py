@@ -485,9 +485,9 @@ class MPC(Section):
     model over the horizon, one Gauss-Newton step per update from the shifted plan, the
     state from an observer on the measurement (docs/control.md)."""
 
-    horizon_samples: int = Field(20, ge=2, le=200, description="prediction horizon N, "
+    horizon_samples: int = Field(15, ge=2, le=200, description="prediction horizon N, "
                                  "rig samples (the loop previews the reference this far)")
-    update_interval_samples: int = Field(10, ge=1, le=200, description="samples between "
+    update_interval_samples: int = Field(5, ge=1, le=200, description="samples between "
                                          "updates M (the plan is played in between); the "
                                          "update rate is the sample rate over M")
     substeps: int = Field(1, ge=1, le=64, description="numerics.substeps of the observer's "

@@ -1,27 +1,28 @@
 """Receding-horizon control on the design model with an observer: controller ``mpc``.
 
-Every ``update_interval_samples`` = M samples the controller solves the condensed
-tracking problem over the next N = ``horizon_samples`` samples: the inputs are the only
-decision variables, the predicted measurements follow from the design model run from
-the observer's estimate (``control.observer``). One Gauss-Newton step per update (a
-real-time iteration): the predicted outputs along the previous plan, shifted, are
+At every sample the controller takes one Gauss-Newton step (a real-time iteration) on
+the condensed tracking problem over the next N = ``horizon_samples`` samples: the inputs
+are the only decision variables, the predicted measurements follow from the design model
+run from the observer's estimate (``control.observer``), linearized about a base:
 
-    y = y_free + Phi (x_hat - x_prep) + d_hat + G (u - u_plan),
+    y = y_b + Phi (x_hat - x_b) + G (u - u_b) + d_hat,
 
-with G (N x N, lower triangular) and Phi (N x n) the design model's sensitivities of
-the predicted measurement to the inputs and to the start state, at the operating point
-(a Jacobian computed once and reused: the model's free response is exact, so repeated
-updates converge to the nonlinear plan where that Jacobian is close enough). The QP
+where (x_b, u_b, y_b) is the nonlinear model run from an earlier estimate along the
+plan of then, and G (N x N, lower triangular) and Phi (N x n) are the model's
+sensitivities of the predicted measurement to the inputs and to the start state at the
+operating point (a Jacobian computed once and reused: the base is the nonlinear model's,
+so the steps of successive samples converge where that Jacobian is close enough). The QP
 
-    min  sum_j Q e_j^2 + R u_j^2 + Rd (u_j - u_j-1)^2,   |u_j| <= the DAC range,
+    min  sum_j dt (Q e_j^2 + R u_j^2 + Rd (u_j - u_j-1)^2),   |u_j| <= the DAC range,
 
 e = y - r over r_k+1..r_k+N (the loop's preview), goes to a conic solver inside the
-loop's CasADi graph (``solver``). The expensive part, the free response, is prepared
-for the next update right after this one, from the estimate predicted M samples ahead
-along the plan (``x_prep``): on a real board it runs during the M samples in between,
-and at the update only the observer's correction (Phi) and the QP remain, so the
-command is applied at its sample like the PI's. The compute per update is
-``benchmarks/mpc.py``'s figure.
+loop's CasADi graph (``solver``), warm from the previous plan shifted.
+
+The expensive part, the base (2M + N model steps), is prepared every M =
+``update_interval_samples`` samples from the estimate of that sample, for the M samples
+that start M samples later: on a board it runs during the M samples in between. At each
+sample only the observer and the QP remain, so the command is applied at its sample
+like the PI's. The compute per sample and per update: ``benchmarks/mpc.py``.
 
 The observer and the prediction run the design model's own step with
 ``control.mpc.substeps`` plant steps per sample (the same equations as the design
@@ -119,12 +120,17 @@ def sensitivities(A: np.ndarray, B: np.ndarray, C: np.ndarray, N: int):
     return G, np.array(rows)
 
 
+def first_difference(N: int) -> np.ndarray:
+    """D with (D u)_j = u_j - u_j-1 (u_-1 taken apart: the last command)."""
+    return np.eye(N) - np.eye(N, k=-1)
+
+
 def qp_hessian(G: np.ndarray, w, dt: float) -> np.ndarray:
     """H of the cost (1/2 delta' H delta + ...) over the plan's increments: Q, R, Rd
     (``control.mpc.weights``) times dt, the first difference starting from the last
     command."""
     N = G.shape[0]
-    D = np.eye(N) - np.eye(N, k=-1)
+    D = first_difference(N)
     return 2 * dt * (w.Q_per_m2_s * G.T @ G + w.R_per_V2_s * np.eye(N)
                      + w.Rd_per_V2_s * D.T @ D)
 
@@ -164,6 +170,13 @@ def correct(model: MPCModel, x, d, y_meas):
     return x + ca.DM(model.gain[:model.n]) * nu, d + ca.DM(model.gain[model.n:]) * nu
 
 
+def predict(model: MPCModel, x, d, u):
+    """The observer's prediction of the next sample: the model's step with the command
+    u applied, the disturbance advanced by ``observer.disturbance_model``."""
+    return (model.plant.step_function(x, u, ca.DM.zeros(2))[0],
+            ca.mtimes(ca.DM(disturbance_model(model.p)), d))
+
+
 def observer_function(model: MPCModel) -> ca.Function:
     """mpc_observer(x, d, y_meas, u) -> (x_next, d_next, x_corrected): one sample of the
     observer, its correction by y_meas and the model's prediction with u applied (the
@@ -171,9 +184,7 @@ def observer_function(model: MPCModel) -> ca.Function:
     x, d = ca.MX.sym("x", model.n), ca.MX.sym("d", model.p)
     y, u = ca.MX.sym("y_meas"), ca.MX.sym("u")
     xc, dc = correct(model, x, d, y)
-    x_next = model.plant.step_function(xc, u, ca.DM.zeros(2))[0]
-    return ca.Function("mpc_observer", [x, d, y, u],
-                       [x_next, ca.mtimes(ca.DM(disturbance_model(model.p)), dc), xc],
+    return ca.Function("mpc_observer", [x, d, y, u], [*predict(model, xc, dc, u), xc],
                        ["x", "d", "y_meas", "u"], ["x_next", "d_next", "x_corrected"])
 
 
@@ -190,24 +201,29 @@ def base_size(model: MPCModel) -> int:
     return model.M * model.n + 2 * (model.N + model.M)
 
 
+def base_expr(model: MPCModel, x, u):
+    """A base (CasADi) from the state x along the N + M inputs u: the states at its first
+    M samples, the inputs, and the measurements after each of the N + M samples."""
+    states, ys = [], []
+    for j in range(model.N + model.M):
+        if j < model.M:
+            states.append(x)
+        x = model.plant.step_function(x, u[j], ca.DM.zeros(2))[0]
+        ys.append(model.measure(x) - model.y_remnant)
+    return ca.vertcat(*states, u, *ys)
+
+
 def preparation_function(model: MPCModel) -> ca.Function:
     """mpc_prepare(x, plan) -> base: the design model run from the estimate x at sample
     k along the plan (held at its last value beyond it) to sample k + M, and on over
-    N + M samples: the states at k + M..k + 2M - 1, the inputs and the measurements
-    after each (the linearization base of the M samples from k + M). The expensive part
-    of the update: 2M + N model steps."""
+    N + M samples (``base_expr``): the linearization base of the M samples from k + M.
+    The expensive part of the update: 2M + N model steps."""
     n, N, M = model.n, model.N, model.M
     x, plan = ca.MX.sym("x", n), ca.MX.sym("plan", N)
     u = ca.vertcat(plan, ca.repmat(plan[N - 1], 2 * M, 1))
     x_m, _ = rollout(model, x, u, M)
-    states, ys, xj = [], [], x_m
-    for j in range(N + M):
-        if j < M:
-            states.append(xj)
-        xj = model.plant.step_function(xj, u[M + j], ca.DM.zeros(2))[0]
-        ys.append(model.measure(xj) - model.y_remnant)
-    return ca.Function("mpc_prepare", [x, plan],
-                       [ca.vertcat(*states, u[M:2 * M + N], *ys)], ["x", "plan"], ["base"])
+    return ca.Function("mpc_prepare", [x, plan], [base_expr(model, x_m, u[M:2 * M + N])],
+                       ["x", "plan"], ["base"])
 
 
 def window_function(model: MPCModel) -> ca.Function:
@@ -238,7 +254,7 @@ def feedback_function(model: MPCModel) -> ca.Function:
     ahead = np.vander(np.arange(1, N + 1), model.p, increasing=True)
     y_pred = (y_b + ca.mtimes(ca.DM(model.Phi), x - x_b) + ca.mtimes(G, plan - u_b)
               + ca.mtimes(ca.DM(ahead), d))
-    D = np.eye(N) - np.eye(N, k=-1)
+    D = first_difference(N)
     first = ca.vertcat(u_prev, ca.DM.zeros(N - 1))
     g = 2 * model.plant.dt * (
         w.Q_per_m2_s * ca.mtimes(G.T, y_pred - r) + w.R_per_V2_s * plan
@@ -279,15 +295,9 @@ class MPC(Controller):
         design's state after the protocol, no disturbance, a zero plan, and as the
         prepared base the model's rest from sample 0 (taken into use at sample 0)."""
         x0, N, M = model.x0, model.N, model.M
-        states, ys = [], []
-        x = x0
-        step = model.plant.step_function
-        for j in range(N + M):
-            if j < M:
-                states.append(np.array(x).ravel())
-            x = step(x, 0.0, np.zeros(2))[0]
-            ys.append(float(model.measure(x)) - model.y_remnant)
-        base0 = np.concatenate([*states, np.zeros(N + M), ys])
+        x, u = ca.MX.sym("x", model.n), ca.MX.sym("u", N + M)
+        base0 = np.array(ca.Function("rest", [x, u], [base_expr(model, x, u)])(
+            x0, np.zeros(N + M))).ravel()
         return np.concatenate([x0, np.zeros(model.p), np.zeros(N), base0, base0, [0.0, 0.0]])
 
     def command(self, y_star, y_next, y_meas, u_ff, state, gains: PIGains, dt: float,
@@ -310,8 +320,7 @@ class MPC(Controller):
                         [ca.MX.zeros(nb)]))
         prepared = ca.if_else(start, prepare_or_keep(count, x, plan), prepared)
         # the observer's prediction with the command applied
-        x_next = model.plant.step_function(x, u, ca.DM.zeros(2))[0]
-        d = ca.mtimes(ca.DM(disturbance_model(model.p)), d)
+        x_next, d = predict(model, x, d, u)
         count_next = ca.if_else(count + 1 >= M, 0, count + 1)
         state_next = ca.vertcat(x_next, d, plan[1:], plan[N - 1], base, prepared, count_next, u)
         return u_ff + u, y_star - y_meas, state_next, flag
