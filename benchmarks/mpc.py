@@ -77,7 +77,7 @@ def main() -> None:
             x_b = np.array(window(j, base)[0]).ravel()
             t = timed(observer, X[:, s], 0.0, 0.0, u[s])
             t += timed(feedback, X[:, s], 0.0, u[s:s + N], x_b, u[s:s + N],
-                       np.zeros(N), np.zeros(N), u[s - 1])
+                       np.zeros(N), np.zeros(N), u[s - 1], 1.0)
             per_sample.append(t)
             t_samples += t
         updates.append(t_prep + t_samples)

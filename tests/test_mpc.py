@@ -132,7 +132,7 @@ def test_active_bounds_give_the_bounded_least_squares_command():
     model = mpc.build_model(build_plant(cfg), cfg.control.mpc)
     update = mpc.feedback_function(model)
     plan, _ = update(np.zeros(model.n), 0.0, np.zeros(N), np.zeros(model.n), np.zeros(N),
-                     np.zeros(N), r[1:N + 1], 0.0)
+                     np.zeros(N), r[1:N + 1], 0.0, 1.0)
     assert np.max(np.abs(np.array(plan).ravel() - best)) <= 1e-8
     assert np.isclose(u[0], best[0], atol=1e-8)
 
@@ -221,3 +221,32 @@ def test_hocp_track_runs_mpc_with_the_outputs_of_the_other_controllers(tmp_path)
     assert s_mpc["controller"] == "mpc" and s_mpc["percent_rms_error_measured"] < \
         s_pi["percent_rms_error_measured"]
     assert np.nanmax(np.abs(t_mpc["u_V"])) <= 10.0
+
+
+def test_observer_estimates_the_output_scale(design_model):
+    """The design model with its force coefficient a1 3 % up as the plant: its measured
+    displacement is 1.03 times the model's (the force law is linear in a1). From s = 1
+    the observer's scale estimate (``output_scale_step_rms``) comes within a tenth of the
+    3 % in 2000 samples (0.2 s) of a 200 Hz DAC sine, and moves monotonically there."""
+    import casadi as ca
+
+    from hysteresis_ocp.config.loader import override_config
+    m = design_model
+    assert m.settings.observer.output_scale_step_rms > 0
+    a1 = m.plant.cfg.force.a1_N_per_A_m
+    plant = build_plant(override_config(m.plant.cfg, [f"force.a1_N_per_A_m={1.03 * a1!r}"]),
+                        quantize=False)
+    n = 2000
+    u = 1.5 * np.sin(2 * np.pi * 200 * plant.dt * np.arange(n))
+    y = plant.simulate(u, s0=m.x0, noise=np.zeros((2, n)))["y_meas"] - 1.03 * m.y_remnant
+    x, d, sc = ca.MX.sym("x", m.n), ca.MX.sym("d", m.p), ca.MX.sym("s", 2)
+    yk, uk = ca.MX.sym("y"), ca.MX.sym("u")
+    xc, dc, scc = mpc.correct(m, x, d, yk, sc)
+    step = ca.Function("observer", [x, d, sc, yk, uk], [*mpc.predict(m, xc, dc, uk), scc])
+    xv, dv, sv = m.x0, np.zeros(m.p), np.array([1.0, 0.01])
+    s_hist = []
+    for k in range(n):
+        xv, dv, sv = step(xv, dv, sv, y[k], u[k])
+        s_hist.append(float(sv[0]))
+    assert abs(s_hist[-1] - 1.03) <= 0.1 * 0.03
+    assert np.all(np.diff(s_hist[::100]) > 0)

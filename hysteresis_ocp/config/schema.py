@@ -475,6 +475,10 @@ class MPCObserver(Section):
                                             default=2e-7)
     measurement_noise_m_rms: float = bounded(0, 1e-3, "measurement noise v, m rms; at most "
                                              "1 mm", low_open=True, default=1e-8)
+    output_scale_step_rms: float = bounded(0, 0.1, "random-walk step of the output scale "
+                                           "s (y_meas = s h(x) + d), per sample, "
+                                           "dimensionless; 0: s = 1, not estimated",
+                                           default=3e-4)
     disturbance_order: int = Field(1, ge=1, le=2, description="1: d a random walk, held "
                                    "over the horizon; 2: a ramp whose slope is the random "
                                    "walk (m per sample), extrapolated over the horizon")

@@ -42,7 +42,7 @@ from ..plant.base import Plant, build_plant
 from ..plant.protocol import prepare
 from .controllers import Controller, register
 from .design import operating_point, step_jacobians
-from .observer import disturbance_model, kalman_gain
+from .observer import augmented, disturbance_model, kalman_gain
 from .pi import PIGains
 
 SOLVER_OPTIONS = {
@@ -71,6 +71,7 @@ class MPCModel:
     Phi: np.ndarray = field(repr=False)
     hessian: np.ndarray = field(repr=False)
     u_bound: float
+    innovation_variance: float = 0.0
 
     @property
     def n(self) -> int:
@@ -145,12 +146,14 @@ def build_model(design: Plant, settings) -> MPCModel:
     s = ca.MX.sym("s", act.layout.size)
     C = np.array(ca.Function("h_jacobian", [s], [ca.jacobian(measure(s), s)])(prep.state))
     ob = settings.observer
-    K, _ = kalman_gain(A, B, C, ob.input_noise_V_rms, ob.disturbance_step_m_rms,
+    K, P = kalman_gain(A, B, C, ob.input_noise_V_rms, ob.disturbance_step_m_rms,
                        ob.measurement_noise_m_rms, ob.disturbance_order)
+    Aa, Ca = augmented(A, C, ob.disturbance_order)
+    S = float((Ca @ P @ Ca.T).item()) + ob.measurement_noise_m_rms ** 2
     G, Phi = sensitivities(A, B, C, settings.horizon_samples)
     return MPCModel(settings, act, measure, np.array(prep.state, float),
                     float(prep.y_meas_remnant), K, G, Phi,
-                    qp_hessian(G, settings.weights, act.dt), float(act.cfg.rig.dac.range_V))
+                    qp_hessian(G, settings.weights, act.dt), float(act.cfg.rig.dac.range_V), S)
 
 
 def rollout(model: MPCModel, x, plan, n: int):
@@ -163,11 +166,21 @@ def rollout(model: MPCModel, x, plan, n: int):
     return x, ca.vertcat(*y)
 
 
-def correct(model: MPCModel, x, d, y_meas):
+def correct(model: MPCModel, x, d, y_meas, scale=None):
     """The observer's correction by a measurement (m, relative to the remnant): [x; d] +=
-    K (y_meas - h(x) - d[0]) (``control.observer``); d: the disturbance's p states."""
-    nu = y_meas - (model.measure(x) - model.y_remnant) - d[0]
-    return x + ca.DM(model.gain[:model.n]) * nu, d + ca.DM(model.gain[model.n:]) * nu
+    K nu, nu = y_meas - s h(x) - d[0] (``control.observer``); d: the disturbance's p
+    states. ``scale``: (s, its variance) or None (s = 1); estimated by a scalar Kalman
+    filter on the same innovation, s a random walk (``output_scale_step_rms``), the
+    innovation's variance that of the steady filter. Returns (x, d[, scale])."""
+    h = model.measure(x) - model.y_remnant
+    s, var = (1.0, 0.0) if scale is None else (scale[0], scale[1])
+    nu = y_meas - s * h - d[0]
+    x, d = x + ca.DM(model.gain[:model.n]) * nu, d + ca.DM(model.gain[model.n:]) * nu
+    if scale is None:
+        return x, d
+    var = var + model.settings.observer.output_scale_step_rms ** 2
+    k = var * h / (h * h * var + model.innovation_variance)
+    return x, d, ca.vertcat(s + k * nu, (1 - k * h) * var)
 
 
 def predict(model: MPCModel, x, d, u):
@@ -241,30 +254,32 @@ def window_function(model: MPCModel) -> ca.Function:
 
 
 def feedback_function(model: MPCModel) -> ca.Function:
-    """mpc_feedback(x, d, plan, x_b, u_b, y_b, r, u_prev) -> (plan, flag): the QP step on
-    the plan at the corrected estimate (x, d), the predicted measurements linearized
-    about the base (x_b, u_b, y_b) by Phi and G. flag: the first command at the DAC
-    bound."""
+    """mpc_feedback(x, d, plan, x_b, u_b, y_b, r, u_prev, s) -> (plan, flag): the QP step
+    on the plan at the corrected estimate (x, d), the predicted measurements linearized
+    about the base (x_b, u_b, y_b) by Phi and G and scaled by the output scale s. flag:
+    the first command at the DAC bound."""
     n, N, w = model.n, model.N, model.settings.weights
     x, x_b = ca.MX.sym("x", n), ca.MX.sym("x_b", n)
-    d, u_prev = ca.MX.sym("d", model.p), ca.MX.sym("u_prev")
+    d, u_prev, s = ca.MX.sym("d", model.p), ca.MX.sym("u_prev"), ca.MX.sym("s")
     plan, u_b, y_b, r = (ca.MX.sym(k, N) for k in ("plan", "u_b", "y_b", "r"))
     G = ca.DM(model.G)
     # the disturbance over the horizon: held (order 1) or extrapolated along its slope
     ahead = np.vander(np.arange(1, N + 1), model.p, increasing=True)
-    y_pred = (y_b + ca.mtimes(ca.DM(model.Phi), x - x_b) + ca.mtimes(G, plan - u_b)
+    y_pred = (s * (y_b + ca.mtimes(ca.DM(model.Phi), x - x_b) + ca.mtimes(G, plan - u_b))
               + ca.mtimes(ca.DM(ahead), d))
     D = first_difference(N)
     first = ca.vertcat(u_prev, ca.DM.zeros(N - 1))
     g = 2 * model.plant.dt * (
-        w.Q_per_m2_s * ca.mtimes(G.T, y_pred - r) + w.R_per_V2_s * plan
+        w.Q_per_m2_s * s * ca.mtimes(G.T, y_pred - r) + w.R_per_V2_s * plan
         + w.Rd_per_V2_s * ca.mtimes(ca.DM(D.T), ca.mtimes(ca.DM(D), plan) - first))
     ub = model.u_bound
-    delta = qp_solver(model)(h=ca.DM(model.hessian), g=g, lbx=-ub - plan, ubx=ub - plan)["x"]
+    tracking = 2 * model.plant.dt * w.Q_per_m2_s * model.G.T @ model.G
+    H = ca.DM(model.hessian - tracking) + s ** 2 * ca.DM(tracking)
+    delta = qp_solver(model)(h=H, g=g, lbx=-ub - plan, ubx=ub - plan)["x"]
     new = ca.fmin(ca.fmax(plan + delta, -ub), ub)     # the solver's tolerance, not a change
-    return ca.Function("mpc_feedback", [x, d, plan, x_b, u_b, y_b, r, u_prev],
+    return ca.Function("mpc_feedback", [x, d, plan, x_b, u_b, y_b, r, u_prev, s],
                        [new, ca.fabs(new[0]) >= ub * (1 - 1e-9)],
-                       ["x", "d", "plan", "x_b", "u_b", "y_b", "r", "u_prev"],
+                       ["x", "d", "plan", "x_b", "u_b", "y_b", "r", "u_prev", "s"],
                        ["plan_next", "flag"])
 
 
@@ -288,29 +303,34 @@ class MPC(Controller):
         return model.M
 
     def state_size(self, model: MPCModel) -> int:
-        return model.n + model.p + model.N + 2 * base_size(model) + 2
+        return model.n + model.p + model.N + 2 * base_size(model) + 4
 
     def initial_state(self, model: MPCModel) -> np.ndarray:
-        """[x_hat; d_hat; plan; base in use; base prepared; counter; last command]: the
-        design's state after the protocol, no disturbance, a zero plan, and as the
-        prepared base the model's rest from sample 0 (taken into use at sample 0)."""
+        """[x_hat; d_hat; plan; base in use; base prepared; counter; last command; output
+        scale, its variance]: the design's state after the protocol, no disturbance, a
+        zero plan, as the prepared base the model's rest from sample 0 (taken into use at
+        sample 0), and the scale 1 with a variance of 0.1^2 if it is estimated."""
         x0, N, M = model.x0, model.N, model.M
         x, u = ca.MX.sym("x", model.n), ca.MX.sym("u", N + M)
         base0 = np.array(ca.Function("rest", [x, u], [base_expr(model, x, u)])(
             x0, np.zeros(N + M))).ravel()
-        return np.concatenate([x0, np.zeros(model.p), np.zeros(N), base0, base0, [0.0, 0.0]])
+        var0 = 0.01 if model.settings.observer.output_scale_step_rms > 0 else 0.0
+        return np.concatenate([x0, np.zeros(model.p), np.zeros(N), base0, base0,
+                               [0.0, 0.0, 1.0, var0]])
 
     def command(self, y_star, y_next, y_meas, u_ff, state, gains: PIGains, dt: float,
                 model: MPCModel):
         n, N, M, nb = model.n, model.N, model.M, base_size(model)
-        cut = np.cumsum([0, n, model.p, N, nb, nb, 1, 1])
-        x, d, plan, base, prepared, count, u_prev = (state[a:b] for a, b in zip(cut[:-1], cut[1:]))
-        x, d = correct(model, x, d, y_meas)
+        cut = np.cumsum([0, n, model.p, N, nb, nb, 1, 1, 2])
+        x, d, plan, base, prepared, count, u_prev, scale = (
+            state[a:b] for a, b in zip(cut[:-1], cut[1:]))
+        x, d, scale = correct(model, x, d, y_meas, scale)
         # every M samples the base prepared over the last M samples comes into use
         start = count == 0
         base = ca.if_else(start, prepared, base)
         x_b, u_b, y_b = window_function(model)(count, base)
-        plan, flag = feedback_function(model)(x, d, plan, x_b, u_b, y_b, y_next, u_prev)
+        plan, flag = feedback_function(model)(x, d, plan, x_b, u_b, y_b, y_next, u_prev,
+                                              scale[0])
         u = plan[0]
         # and the next base is prepared from here along the new plan (on a board: over
         # the next M samples, beside the feedback)
@@ -322,7 +342,8 @@ class MPC(Controller):
         # the observer's prediction with the command applied
         x_next, d = predict(model, x, d, u)
         count_next = ca.if_else(count + 1 >= M, 0, count + 1)
-        state_next = ca.vertcat(x_next, d, plan[1:], plan[N - 1], base, prepared, count_next, u)
+        state_next = ca.vertcat(x_next, d, plan[1:], plan[N - 1], base, prepared, count_next, u,
+                                scale)
         return u_ff + u, y_star - y_meas, state_next, flag
 
     def config_gains(self, cfg) -> PIGains:
