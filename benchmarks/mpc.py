@@ -1,7 +1,8 @@
 """Controller mpc's compute against its real-time budget: CPU time of its Functions alone
 (CasADi's VM around the compiled design-model step and the QP solver's C code), each
-call timed through a FunctionBuffer (no DM conversion; the median of 5 evaluations at
-the same arguments), at the states of a design-model run under a 2 V, 500 Hz DAC sine.
+call timed through a FunctionBuffer (no DM conversion; the least of 5 evaluations at
+the same arguments, ``timed``), at the states of a design-model run under a 2 V, 500 Hz
+DAC sine. The machine's load average is printed beside.
 
 Per sample: the observer (correction and the model's step) and the feedback (the QP
 about the prepared base); per update: the preparation (2M + N model steps). An update
@@ -15,6 +16,7 @@ printed as median, 99th percentile and maximum over the updates, against M dt.
         [--solver daqp] [--samples 400]
 """
 import argparse
+import os
 import time
 
 import numpy as np
@@ -26,9 +28,11 @@ from hysteresis_ocp.plant import build_plant
 
 
 def timed(f, *args, repeat: int = 5) -> float:
-    """CPU seconds of one evaluation of ``f`` at ``args`` (numpy), in place: the median
-    of ``repeat`` evaluations (what a shared machine's interruptions add removed; the
-    variation from state to state stays, one figure per state)."""
+    """CPU seconds of one evaluation of ``f`` at ``args`` (numpy), in place: the least
+    of ``repeat`` evaluations at the same arguments. The evaluation is deterministic, so
+    that is its cost without what other processes on a shared machine add (their cache
+    evictions and preemptions); the variation from state to state, which a real-time
+    bound must cover, stays: one figure per state."""
     buf, run = f.buffer()
     ins = [np.ascontiguousarray(np.atleast_1d(np.asarray(a, float))) for a in args]
     outs = [np.zeros(f.numel_out(j)) for j in range(f.n_out())]
@@ -42,7 +46,7 @@ def timed(f, *args, repeat: int = 5) -> float:
         t0 = time.process_time()
         run()
         times.append(time.process_time() - t0)
-    return float(np.median(times))
+    return float(np.min(times))
 
 
 def main() -> None:
@@ -82,6 +86,7 @@ def main() -> None:
             t_samples += t
         updates.append(t_prep + t_samples)
     us = lambda v: 1e6 * np.asarray(v)   # noqa: E731
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{args.config}: {n} states, horizon N = {N}, update every M = {M} samples "
           f"({1 / (M * dt):g} Hz), solver {model.settings.solver}, "
           f"{model.settings.substeps} substep(s) per sample")

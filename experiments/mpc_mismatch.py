@@ -8,6 +8,7 @@ sine after the 0.5 ms lead-in, 4.25 periods (10 at 1 kHz), percent RMS error (35
 the measurement from the end of the lead-in.
 
 Run:  python experiments/mpc_mismatch.py [--freq 100 300 1000] [--set control.mpc.KEY=V ...]
+                                         [--rig-only]
       (prints a Markdown table; about a minute per frequency)
 """
 from __future__ import annotations
@@ -48,6 +49,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--freq", type=float, nargs="+", default=[100, 300, 1000])
     ap.add_argument("--set", nargs="*", default=[])
+    ap.add_argument("--rig-only", action="store_true", help="the last row only")
     args = ap.parse_args()
     design_cfg = load_config(CONFIGS / "oty77-rod.yaml")
     design_cfg = override_config(design_cfg, args.set) if args.set else design_cfg
@@ -58,6 +60,8 @@ def main() -> None:
     print("| plant |" + "".join(f" {f:g} Hz |" for f in args.freq))
     print("|---|" + "---|" * len(args.freq))
     for name, keys in GROUPS.items():
+        if args.rig_only and keys != "rig":
+            continue
         data = rig_data if keys == "rig" else deep_merge(base, pick(rig_data, keys))
         loop = ClosedLoop(build_plant(validate_config(data, name)))
         errors = []

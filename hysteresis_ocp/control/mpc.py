@@ -5,10 +5,10 @@ the condensed tracking problem over the next N = ``horizon_samples`` samples: th
 are the only decision variables, the predicted measurements follow from the design model
 run from the observer's estimate (``control.observer``), linearized about a base:
 
-    y = y_b + Phi (x_hat - x_b) + G (u - u_b) + d_hat,
+    y = s (y_b + Phi (x_hat - x_b) + G (u - u_b)) + d_hat,
 
 where (x_b, u_b, y_b) is the nonlinear model run from an earlier estimate along the
-plan of then, and G (N x N, lower triangular) and Phi (N x n) are the model's
+plan of then, s the observer's output scale (``correct``), and G (N x N, lower triangular) and Phi (N x n) are the model's
 sensitivities of the predicted measurement to the inputs and to the start state at the
 operating point (a Jacobian computed once and reused: the base is the nonlinear model's,
 so the steps of successive samples converge where that Jacobian is close enough). The QP
@@ -58,7 +58,8 @@ SOLVER_OPTIONS = {
 class MPCModel:
     """What mpc runs of the design model (SI): the prediction model's step and
     measurement, its state after the protocol, the design's remnant measurement, the
-    observer gain K ([x; d]), the sensitivities G and Phi, the QP's Hessian and the
+    observer gain K ([x; d]), the sensitivities G and Phi, the QP's Hessian (output
+    scale 1), the DAC range, the steady filter's innovation variance (m^2) and the
     settings (``control.mpc``)."""
 
     settings: object
@@ -148,7 +149,7 @@ def build_model(design: Plant, settings) -> MPCModel:
     ob = settings.observer
     K, P = kalman_gain(A, B, C, ob.input_noise_V_rms, ob.disturbance_step_m_rms,
                        ob.measurement_noise_m_rms, ob.disturbance_order)
-    Aa, Ca = augmented(A, C, ob.disturbance_order)
+    _, Ca = augmented(A, C, ob.disturbance_order)
     S = float((Ca @ P @ Ca.T).item()) + ob.measurement_noise_m_rms ** 2
     G, Phi = sensitivities(A, B, C, settings.horizon_samples)
     return MPCModel(settings, act, measure, np.array(prep.state, float),
@@ -156,14 +157,11 @@ def build_model(design: Plant, settings) -> MPCModel:
                     qp_hessian(G, settings.weights, act.dt), float(act.cfg.rig.dac.range_V), S)
 
 
-def rollout(model: MPCModel, x, plan, n: int):
-    """(state after n samples of ``plan`` from x, the measurements relative to the
-    design's remnant after each), CasADi."""
-    y = []
+def advance(model: MPCModel, x, plan, n: int):
+    """The model's state after n samples of ``plan`` from x (CasADi)."""
     for j in range(n):
         x = model.plant.step_function(x, plan[j], ca.DM.zeros(2))[0]
-        y.append(model.measure(x) - model.y_remnant)
-    return x, ca.vertcat(*y)
+    return x
 
 
 def correct(model: MPCModel, x, d, y_meas, scale=None):
@@ -234,7 +232,7 @@ def preparation_function(model: MPCModel) -> ca.Function:
     n, N, M = model.n, model.N, model.M
     x, plan = ca.MX.sym("x", n), ca.MX.sym("plan", N)
     u = ca.vertcat(plan, ca.repmat(plan[N - 1], 2 * M, 1))
-    x_m, _ = rollout(model, x, u, M)
+    x_m = advance(model, x, u, M)
     return ca.Function("mpc_prepare", [x, plan], [base_expr(model, x_m, u[M:2 * M + N])],
                        ["x", "plan"], ["base"])
 
