@@ -250,3 +250,11 @@ def test_observer_estimates_the_output_scale(design_model):
         s_hist.append(float(sv[0]))
     assert abs(s_hist[-1] - 1.03) <= 0.1 * 0.03
     assert np.all(np.diff(s_hist[::100]) > 0)
+
+
+def test_an_update_interval_beyond_the_horizon_is_refused():
+    from hysteresis_ocp.errors import ConfigError
+    data = load_config("oty77-rod.yaml").model_dump()
+    data["control"]["mpc"] = {"horizon_samples": 8, "update_interval_samples": 9}
+    with pytest.raises(ConfigError, match="update_interval_samples: 9 is beyond horizon_samples 8"):
+        validate_config(data)
