@@ -464,7 +464,8 @@ class MPCWeights(Section):
 class MPCObserver(Section):
     """The observer's noise model, from which its steady Kalman gain is computed on the
     prediction model linearized at the operating point: the measured displacement is the
-    model's plus an integrating output disturbance d, y_meas = h(x) + d + v."""
+    model's, times an output scale s, plus an integrating output disturbance d and noise
+    v: y_meas = s h(x) + d + v."""
 
     input_noise_V_rms: float = bounded(0, 10, "process noise entering like the DAC command, "
                                        "V rms per sample; at most the DAC's 10 V",
@@ -486,14 +487,16 @@ class MPCObserver(Section):
 
 class MPC(Section):
     """Receding-horizon control (controller mpc): a condensed tracking QP on the design
-    model over the horizon, one Gauss-Newton step per update from the shifted plan, the
-    state from an observer on the measurement (docs/control.md)."""
+    model over the horizon, one Gauss-Newton step per sample from the shifted plan about
+    a base the model prepares every update, the state from an observer on the
+    measurement (docs/control.md)."""
 
     horizon_samples: int = Field(15, ge=2, le=200, description="prediction horizon N, "
                                  "rig samples (the loop previews the reference this far)")
     update_interval_samples: int = Field(5, ge=1, le=200, description="samples between "
-                                         "updates M (the plan is played in between); the "
-                                         "update rate is the sample rate over M")
+                                         "updates M, each the nonlinear model's run (the "
+                                         "base) that the QP of every sample linearizes "
+                                         "about; the update rate is the sample rate over M")
     substeps: int = Field(1, ge=1, le=64, description="numerics.substeps of the observer's "
                           "and the prediction's design model (the same equations, a cheaper "
                           "discretization than the design's own)")

@@ -13,13 +13,15 @@ noise entering like the DAC command (``input_noise_V_rms``). Each sample the inn
 nu_k = y_meas,k - h(x_k) - d_k corrects the estimate, [x; d (; s)] += K nu_k, and the
 model predicts the next one with the command applied. A ramp is what a disturbance that
 follows the reference's motion looks like over a few samples; the prediction then
-extrapolates it instead of holding it. K is the steady Kalman gain (filtered form) of that noise model on
-the model linearized at the operating point, from the discrete Riccati equation solved
-by the structure-preserving doubling algorithm.
+extrapolates it instead of holding it. K is the steady Kalman gain (filtered form) of
+that noise model on the model linearized at the operating point, from the discrete
+Riccati equation solved by the structure-preserving doubling algorithm.
 """
 from __future__ import annotations
 
 import numpy as np
+
+from ..errors import ConfigError
 
 
 def disturbance_model(order: int) -> np.ndarray:
@@ -61,8 +63,8 @@ def filter_riccati(A: np.ndarray, C: np.ndarray, W: np.ndarray, V: np.ndarray,
         Hk = 0.5 * (H_next + H_next.T)
         if done:
             return Hk
-    raise ArithmeticError("observer: the Riccati doubling did not converge "
-                          f"in {max_iter} iterations")
+    raise ConfigError(f"control.mpc.observer: the Kalman gain's Riccati equation did not "
+                      f"converge in {max_iter} doublings; choose other noise levels")
 
 
 def kalman_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, input_noise: float,
