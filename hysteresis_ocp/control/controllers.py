@@ -12,6 +12,7 @@ module that calls :func:`register` (docs/extending.md).
 ``open_loop``   the optimal input u* alone
 ``hybrid``      u* plus the PI perturbation (33)-(34) about the nominal predicted measurement
 ``inverse_pi``  the design model's inverse compensator with a PI around it (``inverse_pi``)
+``mpc``         receding-horizon control on the design model with an observer (``mpc``)
 ==============  =========================================================================
 """
 from __future__ import annotations
