@@ -11,20 +11,24 @@ from ..config import load_config
 from ..errors import InputError
 from .. import io
 from ..fit.data import COLUMNS_HELP, read_recording
-from ..fit.estimate import Problem, fit
-from ..fit.params import CATALOGUE
+from ..fit.estimate import fit
+from ..fit.plant_model import make_problem
+from ..plant import PLANTS
 from ..fit.report import report_text, write_config, write_config_data, write_outputs
 from ..fit.scale import fit_scale
 
 HELP = f"""Identification (paper Section 3.4): nonlinear least squares of the simulated
-displacement (and, with a voltage column, of the current-voltage relation) against one or
-more recordings, driven by the recorded current. Recordings are CSVs sampled at the
-config's rig rate with columns {COLUMNS_HELP}; hocp simulate writes them. Writes the
-fitted config (valid for every other command) and a report folder: report.txt and
+displacement against one or more recordings: for the magnetostrictive actuator driven
+by the recorded current (and, with a voltage column, fitting the current-voltage
+relation too); for any other plant type its own plant driven by the recorded DAC
+command (column V_dac_V), the measured current fitted too. Recordings are CSVs sampled
+at the config's rig rate with columns {COLUMNS_HELP}; hocp simulate writes them. Writes
+the fitted config (valid for every other command) and a report folder: report.txt and
 report.json (fit error per recording, values with 95 % intervals from the Jacobian,
 correlations, what the data cannot separate), fit-<name>.csv and loops-<name>.png
-(measured and fitted loops). Parameters: {', '.join(CATALOGUE)}. Exits with 1 if the
-solver stops before converging (the report says so). --scale instead fits the force
+(measured and fitted loops). Parameters: the plant type's fittable keys; {'; '.join(
+f"{k}: {', '.join(p.fittable)}" for k, p in PLANTS.items() if p.fittable)}. Exits with
+1 if the solver stops before converging (the report says so). --scale instead fits the force
 scale alone in closed form, the config's plant driven by the recorded DAC command
 (docs/fit.md, "The force scale")."""
 
@@ -69,11 +73,6 @@ def _written_by_fit(path: Path) -> bool:
 def run(args) -> int:
     cfg = load_config(args.config)
     names = [n.strip() for n in (args.params or "").split(",") if n.strip()]
-    if names and cfg.type != "magnetostrictive":
-        # fit.model is the magnetostrictive actuator's, driven by the recorded current
-        raise InputError(f"--params: hocp fit's least squares models the magnetostrictive "
-                         f"actuator; a {cfg.type} config takes --scale (its displacement "
-                         "scale in closed form)")
     if not (math.isfinite(args.skip_s) and args.skip_s >= 0):
         raise InputError(f"--skip-s {args.skip_s:g}: must be >= 0 and finite")
     if args.max_evaluations < 1:
@@ -95,8 +94,8 @@ def run(args) -> int:
     recordings = [read_recording(p, cfg.rig.sample_rate_Hz) for p in args.data]
     if args.scale:
         return _run_scale(args, cfg, recordings, out, report_dir, folder)
-    problem = Problem(cfg, names, recordings, skip_s=args.skip_s,
-                      use_voltage=not args.no_voltage)
+    problem = make_problem(cfg, names, recordings, skip_s=args.skip_s,
+                           displacement_only=args.no_voltage)
 
     from tqdm import tqdm
     bar = tqdm(total=2 * args.max_evaluations, desc="fit", unit="eval", leave=False,

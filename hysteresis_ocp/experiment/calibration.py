@@ -38,7 +38,8 @@ import numpy as np
 
 from ..config.schema import PlantConfig
 from ..control.closed_loop import ClosedLoopResult
-from ..fit import SCALE_PARAMS, FitResult, Problem, Recording, fit
+from ..fit import SCALE_PARAMS, FitResult, Recording, fit
+from ..fit.plant_model import make_problem
 from ..fit.scale import ScaleFit, fit_scale
 from ..plant import Plant
 
@@ -115,10 +116,12 @@ def recording_columns(run: ClosedLoopResult) -> dict:
 def calibrate(design: PlantConfig, recording: Recording,
               params: tuple[str, ...] | list[str] = DEFAULT_PARAMS,
               use_voltage: bool = False, max_evaluations: int = 60) -> Calibration:
-    """Fit ``params`` (config key paths, ``fit.CATALOGUE``) of ``design`` to ``recording``.
-    ``use_voltage``: also fit the current-voltage relation (``hocp fit`` without
-    ``--no-voltage``). The fit's own status says whether it converged."""
-    problem = Problem(design, list(params), [recording], use_voltage=use_voltage)
+    """Fit ``params`` (config key paths, the plant type's ``Plant.fittable``) of ``design``
+    to ``recording``. ``use_voltage``: also fit the electrical channel (``hocp fit``
+    without ``--no-voltage``: the current-voltage relation, a stack's current). The fit's
+    own status says whether it converged."""
+    problem = make_problem(design, list(params), [recording],
+                           displacement_only=not use_voltage)
     result = fit(problem, max_evaluations=max_evaluations)
     return Calibration(result.config, result, recording)
 

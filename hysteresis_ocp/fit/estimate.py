@@ -55,7 +55,12 @@ class Problem:
     """The least-squares problem of some parameters of a start config on recordings.
 
     Fit vector q = (p, offsets): p the parameters' fit coordinates (0 at the start),
-    then one displacement offset per recording in micrometres."""
+    then one displacement offset per recording in micrometres. The model: the
+    magnetostrictive actuator's equations driven by the recorded current (``fit.model``);
+    ``fit.plant_model.PlantProblem`` is the one of any plant type."""
+
+    #: the residual channel besides the displacement: its name and unit
+    second_channel = ("voltage", "V")
 
     def __init__(self, cfg: ActuatorConfig, names: list[str], recordings: list[Recording],
                  skip_s: float = 0.0, use_voltage: bool = True, compiled: bool = True):
@@ -77,6 +82,11 @@ class Problem:
             scale_y = max(float(np.ptp(r.y[mask_y])), 1e-12)
             scale_V = max(float(np.ptp(v)), 1e-9) if v is not None else None
             self.recs.append(_Rec(r, model_data(cfg, r.i, v), mask_y, mask_V, scale_y, scale_V))
+        self._count()
+
+    def _count(self) -> None:
+        """Nominal noise levels, the problem's sizes, and the check that it is
+        overdetermined (after ``recs`` are set)."""
         for r in self.recs:                       # nominal noise: 0.1 % of each range
             r.sigma_y, r.sigma_V = 1e-3 * r.scale_y, r.scale_V and 1e-3 * r.scale_V
         self.n_p = len(self.params)
@@ -108,18 +118,27 @@ class Problem:
                 D[k][:, j] = (plus[k] - minus[k]) / (2 * FD_STEP)
         return D
 
-    def evaluate(self, q, jacobian: bool = True):
-        """Unweighted model outputs per recording: list of (y_model + offset, rV) and, with
-        jacobian, their derivatives by q."""
-        q = np.asarray(q, float)
-        p = q[:self.n_p]
+    def _outputs(self, p, jacobian: bool):
+        """Per recording (y_model, rV) and, with jacobian, their derivatives by p."""
         cs = self._constants(p)
         Ds = self._directions(p) if jacobian else None
         out = []
         for k, (r, c) in enumerate(zip(self.recs, cs)):
+            if jacobian:
+                out.append(self.model.jacobian(c, r.data, Ds[k], r.mask_V is not None))
+            else:
+                out.append(self.model.simulate(c, r.data, r.mask_V is not None))
+        return out
+
+    def evaluate(self, q, jacobian: bool = True):
+        """Unweighted model outputs per recording: list of (y_model + offset, rV) and, with
+        jacobian, their derivatives by q."""
+        q = np.asarray(q, float)
+        out = []
+        for k, o in enumerate(self._outputs(q[:self.n_p], jacobian)):
             off = q[self.n_p + k] * OFFSET_SCALE
             if jacobian:
-                y, rV, Jy, JV = self.model.jacobian(c, r.data, Ds[k], r.mask_V is not None)
+                y, rV, Jy, JV = o
                 Jy_q = np.zeros((y.size, self.n_q))
                 Jy_q[:, :self.n_p] = Jy
                 Jy_q[:, self.n_p + k] = OFFSET_SCALE
@@ -127,7 +146,7 @@ class Problem:
                 JV_q[:, :self.n_p] = JV
                 out.append((y + off, rV, Jy_q, JV_q))
             else:
-                y, rV = self.model.simulate(c, r.data, r.mask_V is not None)
+                y, rV = o
                 out.append((y + off, rV))
         self.evaluations += 1
         return out
@@ -288,7 +307,8 @@ def statistics(problem: Problem, q, status: str = "", success: bool = True,
                 "displacement_rms_error_percent_pp": 100 * _rms(ey) / float(np.ptp(r.rec.y[r.mask_y])),
                 "offset_m": float(q[len(P) + len(recs)] * OFFSET_SCALE)}
         if r.mask_V is not None:
-            info["voltage_rms_error_V"] = _rms(rV[r.mask_V])
+            name, unit = problem.second_channel
+            info[f"{name}_rms_error_{unit}"] = _rms(rV[r.mask_V])
         recs.append(info)
     return FitResult(P.names, P.start, values, q[:len(P)], sd[:len(P)], ci,
                      corr[:len(P), :len(P)], rel, weak, strong, recs, s2, m,

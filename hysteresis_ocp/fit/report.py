@@ -23,6 +23,8 @@ def identifiability_notes(problem: Problem) -> list[str]:
     """What these recordings cannot separate, from the model's structure (the Jacobian's
     weak directions are listed separately, measured)."""
     names, cfg, notes = set(problem.params.names), problem.cfg, []
+    if cfg.type != "magnetostrictive":
+        return notes
     if not problem.use_voltage:
         fitted = sorted(names & {*MAGNETIZATION_SCALE, "force.a1_N_per_A_m", "force.a2_N_m2_per_A2"})
         notes.append(
@@ -79,6 +81,8 @@ def report_text(problem: Problem, r: FitResult, title: str) -> str:
              f"{rec['offset_m'] * 1e9:.1f} nm")
         if "voltage_rms_error_V" in rec:
             s += f"; voltage rms error {rec['voltage_rms_error_V'] * 1e3:.2f} mV"
+        if "current_rms_error_A" in rec:
+            s += f"; current rms error {rec['current_rms_error_A'] * 1e3:.2f} mA"
         lines.append(s)
     lines += ["", "correlations of the fitted coordinates:"]
     w = max(len(n) for n in r.names)
@@ -152,7 +156,9 @@ def write_outputs(folder: Path, problem: Problem, r: FitResult, title: str, fitt
             else f"{k}-{Path(d.name).stem}"
         cols = {"t_s": d.t, "i_A": d.i, "y_measured_m": d.y, "y_fitted_m": y}
         V_applied = None
-        if rec.mask_V is not None:
+        if rec.mask_V is not None and problem.second_channel[0] == "current":
+            cols["i_fitted_A"] = d.i + rV          # the plant's current monitor
+        elif rec.mask_V is not None:
             V_applied = problem.recs[k].data[-problem.model.m:].mean(axis=0)
             cols["V_applied_mean_V"] = np.append(V_applied, np.nan)
             cols["V_fitted_mean_V"] = np.append(V_applied + rV, np.nan)

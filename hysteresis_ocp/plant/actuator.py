@@ -26,6 +26,7 @@ from .base import (Plant, SimulationResult, register_plant, restrict_to_window, 
                    sensor_noise, shared_hem)
 from .coil import CoilModel, CoilParameters
 from .compensator import InverseCompensator
+from .fittable import Fittable
 from .material import build_hem
 from .protocol import magnetization_voltage
 from .structure import (ForceParameters, impulse_l1_bound, magnetostrictive_force,
@@ -39,6 +40,41 @@ COIL_RESIDUAL_LIMIT = 1.0
 # reported: the Newton iteration's stall at the rounding of H leaves at most about
 # slope x 1e-8 A/m (4e-5 on the sharp rig kernel)
 COIL_RESIDUAL_REPORTED = 1e-3
+
+
+def _field_scale(cfg: ActuatorConfig) -> float:
+    """Scale of a signed field parameter: 1 kA/m."""
+    return 1e3
+
+
+# what hocp fit --params may estimate (plant.fittable)
+FITTABLE: dict[str, Fittable] = {
+    "material.coercive.median_A_per_m": Fittable("log", "material.coercive.type=lognormal"),
+    "material.coercive.sigma": Fittable("log", "material.coercive.type=lognormal"),
+    "material.interaction.mean_A_per_m": Fittable("lin", "material.interaction.type=normal",
+                                                  _field_scale),
+    "material.interaction.std_A_per_m": Fittable("log", "material.interaction.type=normal"),
+    "material.chi_m": Fittable("log"),
+    "material.M_R_A_per_m": Fittable("log"),
+    "material.tau_s": Fittable("log"),
+    "material.gamma_m_s2_per_kg": Fittable("log"),
+    "material.smoothing_width_A_per_m": Fittable("log", "material.smoothing_width_A_per_m=set"),
+    "force.a1_N_per_A_m": Fittable("log"),
+    "force.a2_N_m2_per_A2": Fittable("lin", "", lambda c: abs(c.force.a1_N_per_A_m) / 1e4 or 1e-3),
+    "force.M_ref_A_per_m": Fittable("lin", "", lambda c: 1e4),
+    "structure.lumped.stiffness_N_per_m": Fittable("log", "structure.model=lumped"),
+    "structure.lumped.mass_kg": Fittable("log", "structure.model=lumped"),
+    "structure.lumped.damping_N_s_per_m": Fittable("log", "structure.model=lumped"),
+    "structure.rod.youngs_modulus_Pa": Fittable("log", "structure.model=rod"),
+    "structure.rod.density_kg_per_m3": Fittable("log", "structure.model=rod"),
+    "structure.rod.damping_Pa_s": Fittable("log", "structure.model=rod"),
+    "structure.rod.tip_mass_kg": Fittable("log", "structure.model=rod"),
+    "structure.rod.tip_stiffness_N_per_m": Fittable("log", "structure.model=rod"),
+    "structure.rod.tip_damping_N_s_per_m": Fittable("log", "structure.model=rod"),
+    "coil.resistance_ohm": Fittable("log", voltage_only=True),
+    "coil.turns_per_m": Fittable("log"),
+    "coil.bias_field_A_per_m": Fittable("lin", "", _field_scale),
+}
 
 
 @dataclass
@@ -73,6 +109,7 @@ class Actuator(BalanceSteps, Plant):
     residual_limit = COIL_RESIDUAL_LIMIT
     balance_label = "the coil's flux balance"
     field_scale = 1e4            # A/m
+    fittable = FITTABLE
     field_unit = "A/m"
     window_key = "material.grid.field_window_A_per_m"
     protocol_label = "the magnetization protocol (protocol.magnetization)"

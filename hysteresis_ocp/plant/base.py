@@ -143,6 +143,8 @@ class Plant(ABC):
     residual_reported: float = float("inf")
     #: a typical size of the field (its unit): the optimizers' unit of field and residual
     field_scale: float = 1.0
+    #: the config keys ``hocp fit --params`` may estimate (``plant.fittable``)
+    fittable: dict = {}
 
     def __init__(self, cfg: PlantConfig, quantize: bool = True, compiled: bool = True,
                  active_set: bool = True):

@@ -33,6 +33,7 @@ from ..hem import from_ferroelectric
 from ..hem.physical import EPS0
 from .balance import BalanceSteps
 from .base import Plant, register_plant, restrict_to_window, shared_hem
+from .fittable import Fittable
 from .coil import CoilModel, CoilParameters
 from .structure import impulse_l1_bound, lumped_state_space, static_state
 
@@ -41,6 +42,25 @@ OUTPUTS = ("V_dac", "V_amp", "V_drive", "H", "M", "y", "y_meas", "i_meas", "char
 # the coil's 1 A/m on its 1e5 A/m
 CHARGE_RESIDUAL_LIMIT = 10.0
 CHARGE_RESIDUAL_REPORTED = 1e-2
+# what hocp fit --params may estimate (plant.fittable): every positive datasheet or rig
+# quantity the step reads, within a factor of 10 of the start (datasheet tolerances are
+# percent; a factor beyond 10 is another component)
+_LOG10 = Fittable("log", bound=10.0)
+FITTABLE: dict[str, Fittable] = {
+    **{f"material.{k}": _LOG10 for k in (
+        "coercive_field_V_per_m", "remanent_polarization_C_per_m2",
+        "saturation_polarization_C_per_m2", "relative_permittivity", "switching_time_s",
+        "coercive_spread")},
+    "material.thermal_width_V_per_m": Fittable("log", "material.thermal_width_V_per_m=set",
+                                               bound=10.0),
+    "stack.d33_m_per_V": _LOG10,
+    "electrical.output_resistance_ohm": _LOG10,
+    **{f"mechanics.{k}": _LOG10 for k in (
+        "youngs_modulus_Pa", "density_kg_per_m3", "damping_ratio", "load_stiffness_N_per_m",
+        "load_mass_kg")},
+    "rig.amplifier.gain_V_per_V": _LOG10,
+    "rig.amplifier.bandwidth_Hz": _LOG10,
+}
 
 def electrostriction_Q(cfg: PiezoStackConfig) -> float:
     """Q = d33 / (2 P_r eps0 (eps_r - 1)), m^4/C^2: S = Q P^2 has the datasheet's
@@ -95,6 +115,7 @@ class PiezoStack(BalanceSteps, Plant):
     field_unit = "V/m"
     window_key = "material.grid.field_window_V_per_m"
     protocol_label = "the poling protocol (protocol.poling)"
+    fittable = FITTABLE
 
     def __init__(self, cfg: PiezoStackConfig, quantize: bool = True, compiled: bool = True,
                  active_set: bool = True):
