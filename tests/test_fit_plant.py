@@ -111,3 +111,25 @@ def test_cli_fits_a_stack_and_refuses_an_unknown_key_in_one_line(tmp_path):
     assert fitted.type == "piezo_stack"
     assert fitted.stack.d33_m_per_V == pytest.approx(5.25e-10, rel=5e-3)
     assert (tmp_path / "fitted-report" / "fit-stack.csv").exists()
+
+
+def test_the_plant_route_fits_the_magnetostrictive_actuator_too():
+    """PlantProblem takes any plant type: on the magnetostrictive actuator (2 x 8 kernels,
+    no magnetization), recordings of a1 +5 % and coil resistance +3 %, noise-free, fitted
+    from the config's values, come back to 1e-4 (the model is the data's own plant)."""
+    from helpers import SMALL
+    from hysteresis_ocp.config.loader import deep_merge, validate_config
+
+    cfg = validate_config(deep_merge(load_config("oty77.yaml").model_dump(), SMALL), "small")
+    true = {"force.a1_N_per_A_m": cfg.force.a1_N_per_A_m * 1.05,
+            "coil.resistance_ohm": cfg.coil.resistance_ohm * 1.03}
+    rig = with_values(cfg, true)
+    n = 80
+    V = 1.5 * np.sin(2 * np.pi * 300 * np.arange(n) / cfg.rig.sample_rate_Hz)
+    p = build_plant(rig, compiled=False, quantize=False)
+    sim = p.simulate(V, s0=protocol_state(p), noise=np.zeros((2, n)))
+    rec = Recording(Path("rod.csv"), sim.t, sim["i_meas"], sim["y_meas"], V, None,
+                    {"current": "i_meas_A", "displacement": "y_meas_m", "voltage": "V_dac_V"})
+    r = fit(PlantProblem(cfg, list(true), [rec]), max_evaluations=20)
+    for name, value in zip(r.names, r.values):
+        assert value == pytest.approx(true[name], rel=1e-4), name

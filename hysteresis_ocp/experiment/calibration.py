@@ -19,10 +19,12 @@ Two methods:
   offset). The displacement is exactly proportional to that scale, so the fit is
   closed-form and exact on the design model itself, and it sees the whole chain the
   optimizer uses: amplifier, electrical side, material, structure, sensor.
-* ``fit``: ``hocp fit``'s least squares (``fit.fit``) of any ``params``, driven by the
-  recorded current. Its model interpolates the current between samples, which biases it
-  at high frequency (on the design model itself, the displacement scale comes out 0.3 %
-  high at 700 Hz and 0.7 % at 1 kHz; docs/experiments.md).
+* ``fit``: ``hocp fit``'s least squares (``fit.fit``) of any ``params``: for the
+  magnetostrictive actuator driven by the recorded current (its model interpolates the
+  current between samples, which biases it at high frequency: on the design model
+  itself, the displacement scale comes out 0.3 % high at 700 Hz and 0.7 % at 1 kHz;
+  docs/experiments.md); for another plant type its own plant driven by the recorded DAC
+  command (``fit.plant_model``).
 
 Command-line equivalent (docs/experiments.md, "Calibrated in the operating regime"):
 ``hocp solve`` -> ``hocp simulate --plant RIG --input control.csv`` (or the real rig)

@@ -83,7 +83,9 @@ class CalibrationSpec(_Spec):
     method: Literal["output_scale", "fit"] = Field(
         "output_scale", description="output_scale: the force coefficients scaled to the "
         "recorded displacement, the model driven by the recorded DAC command (closed "
-        "form); fit: hocp fit's least squares of `params`, driven by the recorded current")
+        "form); fit: hocp fit's least squares of `params` (the magnetostrictive actuator's model "
+        "driven by the recorded current; another plant type's own plant driven by the "
+        "recorded DAC command)")
     params: Optional[list[str]] = Field(
         None, min_length=1, description="method fit: config key paths to fit (hocp fit "
         "--params; default its displacement scale, as hocp fit's)")

@@ -293,10 +293,12 @@ def statistics(problem: Problem, q, status: str = "", success: bool = True,
     ci = []
     for j in range(len(P)):
         w = Z95 * sd[j]
-        if not math.isfinite(w):
-            ci.append((-math.inf if P.specs[j].kind == "lin" else 0.0, math.inf))
-        else:
+        try:
+            if not math.isfinite(w):
+                raise OverflowError
             ci.append((P.value(j, q[j] - w), P.value(j, q[j] + w)))
+        except OverflowError:           # an interval beyond floating point: unbounded
+            ci.append((-math.inf if P.specs[j].kind == "lin" else 0.0, math.inf))
     recs = []
     for r, (y, rV) in zip(problem.recs, problem.evaluate(q, jacobian=False)):
         ey = (y - r.rec.y)[r.mask_y]
