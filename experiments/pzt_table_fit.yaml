@@ -8,7 +8,7 @@
 #       --input results/pzt-multisine.csv --out results/pzt-ident
 #   hocp fit results/pzt-ident/simulate.csv --config configs/pzt-stack.yaml \
 #       --params stack.d33_m_per_V,electrical.output_resistance_ohm,material.relative_permittivity,mechanics.load_mass_kg,mechanics.damping_ratio,rig.amplifier.bandwidth_Hz \
-#       --out experiments/pzt-stack-identified.yaml --report results/pzt-ident/fit
+#       --out configs/pzt-stack-identified.yaml --report results/pzt-ident/fit
 # The parameters, chosen before the fit: the RC corner (output resistance, permittivity),
 # the amplifier's bandwidth, the stack's resonance (load mass, damping ratio; Young's
 # modulus moves the resonance as the mass does, and below Nyquist the two are not
@@ -23,7 +23,7 @@ description: >
   PI, open-loop optimal and hybrid control of the mismatched virtual piezo-stack rig; the
   optimal input solved on the design model identified on the rig's multisine recording
   (pzt-stack-identified.yaml).
-design: pzt-stack-identified.yaml
+design: ../configs/pzt-stack-identified.yaml
 plant: ../configs/pzt-stack-rig.yaml
 design_overrides:
   ocp: {output: measurement}

@@ -293,12 +293,13 @@ def statistics(problem: Problem, q, status: str = "", success: bool = True,
     ci = []
     for j in range(len(P)):
         w = Z95 * sd[j]
-        try:
-            if not math.isfinite(w):
-                raise OverflowError
-            ci.append((P.value(j, q[j] - w), P.value(j, q[j] + w)))
-        except OverflowError:           # an interval beyond floating point: unbounded
-            ci.append((-math.inf if P.specs[j].kind == "lin" else 0.0, math.inf))
+        interval = None
+        if math.isfinite(w):
+            try:
+                interval = (P.value(j, q[j] - w), P.value(j, q[j] + w))
+            except OverflowError:       # beyond floating point (exp of a log coordinate)
+                pass
+        ci.append(interval or (-math.inf if P.specs[j].kind == "lin" else 0.0, math.inf))
     recs = []
     for r, (y, rV) in zip(problem.recs, problem.evaluate(q, jacobian=False)):
         ey = (y - r.rec.y)[r.mask_y]

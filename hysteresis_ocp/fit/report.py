@@ -163,8 +163,32 @@ def write_outputs(folder: Path, problem: Problem, r: FitResult, title: str, fitt
             cols["V_applied_mean_V"] = np.append(V_applied, np.nan)
             cols["V_fitted_mean_V"] = np.append(V_applied + rV, np.nan)
         io.write_table(folder, f"fit-{stem}", cols)
-        _loops(folder / f"loops-{stem}.png", d, y, V_applied, rV, rec.mask_y,
-               f"{d.name}: measured and fitted")
+        if problem.second_channel[0] == "current":
+            _traces(folder / f"loops-{stem}.png", d, y, rV if rec.mask_V is not None else None,
+                    rec.mask_y, f"{d.name}: measured and fitted")
+        else:
+            _loops(folder / f"loops-{stem}.png", d, y, V_applied, rV, rec.mask_y,
+                   f"{d.name}: measured and fitted")
+
+
+def _traces(path, d, y, ri, mask, title):
+    """A plant-driven fit's channels against time: displacement and, if fitted, the
+    monitored current (``ri``: the model's minus the recorded)."""
+    n = 2 if ri is not None else 1
+    fig, ax = subplots(1, n, figsize=(5.2 * n, 4.2), squeeze=False)
+    t = d.t[mask] * 1e3
+    channels = [(d.y * 1e6, y * 1e6, "displacement (µm)")]
+    if ri is not None:
+        channels.append((d.i, d.i + ri, "current (A)"))
+    for a, (measured, fitted, label) in zip(ax.ravel(), channels):
+        a.plot(t, measured[mask], ".", ms=2, color="0.5", label="measured")
+        a.plot(t, fitted[mask], lw=1, color="C3", label="fitted")
+        a.set(xlabel="time (ms)", ylabel=label)
+        a.legend()
+        a.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def _loops(path, d, y, V_applied, rV, mask, title):
