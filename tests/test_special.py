@@ -1,17 +1,22 @@
 """Tests of hysteresis_ocp.special: log_erfcx, the closed-form slope of log erfcx and
 sigmoid as CasADi expressions.
 
-References: scipy.special.erfcx where it is finite (z > -26.6), the exact identity
+References: erfcx to 40 digits (``decimal``: its Taylor series for |z| <= 6, Laplace's
+continued fraction beyond, the reflection for z < 0), scipy.special.erfcx where it is
+finite (z > -26.6), the exact identity
 log erfcx(z) = z^2 + log(2 - exp(-z^2) erfcx(-z)) = z^2 + log 2 (to double precision)
 for z <= -26, the analytic derivative d/dz log erfcx(z) = 2 z - 2 / (sqrt(pi) erfcx(z))
 and, for z >= 30 where that formula cancels, its asymptotic series.
 """
+import math
+from decimal import Decimal, localcontext
+
 import casadi as ca
 import numpy as np
 import pytest
 import scipy.special as sc
 
-from hysteresis_ocp.special import erfcx_parts_and_slope, log_erfcx, sigmoid
+from hysteresis_ocp.special import inverse_erfcx_parts, log_erfcx, sigmoid
 
 BRANCH_POINTS = (0.0, 0.46875, -0.46875, 4.0, -4.0)  # Cody's intervals, mirrored for z < 0
 
@@ -38,9 +43,9 @@ def lerfcx():
 
 @pytest.fixture(scope="module")
 def closed_slope():
-    """z -> d, the closed-form d/dz log erfcx(z) of erfcx_parts_and_slope."""
+    """z -> d, the closed-form d/dz log erfcx(z) of inverse_erfcx_parts."""
     z = ca.SX.sym("z")
-    f = ca.Function("closed_slope", [z], [erfcx_parts_and_slope(z)[3]])
+    f = ca.Function("closed_slope", [z], [inverse_erfcx_parts(z)[3]])
     return lambda zs: np.array(f.map(np.size(zs))(np.reshape(zs, (1, -1)))).ravel()
 
 
@@ -70,6 +75,87 @@ def dense_grid(lo, hi):
         parts.append(b + np.array([-1e-9, -1e-13, 1e-13, 1e-9]) * max(1.0, abs(b)))
     z = np.concatenate(parts)
     return np.unique(z[(z >= lo) & (z <= hi)])
+
+
+# --- against erfcx to 40 digits -----------------------------------------------------------
+PI = Decimal("3.14159265358979323846264338327950288419716939937510582097494459230781640629")
+
+
+def erfcx_decimal(z: float, digits: int) -> Decimal:
+    """erfcx(z) at the double z to about ``digits`` significant digits."""
+    with localcontext() as ctx:
+        ctx.prec = digits + 30
+        x = Decimal(z)
+        if z < 0:
+            return 2 * (x * x).exp() - erfcx_decimal(-z, digits)
+        sqrt_pi = PI.sqrt()
+        if z <= 6:   # erf by its Taylor series; 1 - erf cancels by at most 17 digits here
+            total, term, n = Decimal(0), x, 0
+            while True:
+                add = term / (2 * n + 1)
+                total += add
+                if n > 5 and abs(add) < Decimal(10) ** -(digits + 25):
+                    return (x * x).exp() * (1 - 2 * total / sqrt_pi)
+                n += 1
+                term = -term * x * x / n
+
+        def fraction(depth):        # sqrt(pi) erfcx(z) = 1/(z + (1/2)/(z + 1/(z + ...)))
+            t = Decimal(0)
+            for k in range(depth, 0, -1):
+                t = (Decimal(k) / 2) / (x + t)
+            return 1 / (sqrt_pi * (x + t))
+        depth, previous = 50, fraction(50)
+        while True:
+            depth *= 2
+            current = fraction(depth)
+            if abs(current - previous) <= abs(current) * Decimal(10) ** -(digits + 5):
+                return current
+            previous = current
+
+
+def reference_points():
+    """-30..30, log-spaced to 1e5 and beyond, the branch points and their neighbours."""
+    pts = [np.linspace(-30, 30, 241), np.logspace(-10, 5, 61),
+           -np.logspace(-10, np.log10(30), 41), [1e7, 3e12, 1e100, 1e300, -1e3]]
+    for b in (0.0, 0.46875, -0.46875, 4.0, -4.0, 1e10):
+        pts.append([b, np.nextafter(b, -np.inf), np.nextafter(b, np.inf)])
+    return np.unique(np.concatenate(pts))
+
+
+def test_inverse_erfcx_log_and_slope_match_a_40_digit_reference():
+    """1/erfcx, log erfcx and d/dz log erfcx against the decimal reference at the same
+    doubles. For z < 0 the bound grows with z^2: exp(-z^2) of the rounded z^2 (its
+    rounding is z^2 2^-53) is what any double evaluation sees. The slope 2 z - 2/(sqrt(pi)
+    erfcx) cancels up to z = 4 (by 30x at z = 3.9): measured 1.1e-14 there."""
+    z = ca.SX.sym("z")
+    s, a, h, d = inverse_erfcx_parts(z)
+    f = ca.Function("parts", [z], [a * h, s - ca.log(h), d])
+    zs = reference_points()
+    g, lg, slope = (np.array(v).ravel() for v in f.map(zs.size)(zs[None]))
+    for j, zj in enumerate(zs):
+        digits = 40 + int(2 * math.log10(abs(zj) + 1))      # the slope cancels for large z
+        ex = erfcx_decimal(float(zj), digits)
+        log_ex = float(ex.ln())
+        assert abs(lg[j] - log_ex) <= 1e-15 * max(1.0, abs(log_ex)), zj
+        with localcontext() as ctx:
+            ctx.prec = digits + 30
+            d_ex = float(2 * Decimal(float(zj)) - 2 / (PI.sqrt() * ex))
+        assert abs(slope[j] / d_ex - 1) <= (2e-14 if abs(zj) <= 4 else 1e-14), zj
+        if ex < Decimal("1e300"):                           # 1/erfcx not underflowed
+            bound = 1e-15 if zj >= 0 else 1e-15 + 2.5e-16 * zj * zj
+            assert abs(g[j] / float(1 / ex) - 1) <= bound, zj
+
+
+def test_inverse_erfcx_matches_scipy_on_minus26_to_1e5():
+    z = ca.SX.sym("z")
+    s, a, h, _ = inverse_erfcx_parts(z)
+    f = ca.Function("inverse", [z], [a * h])
+    zs = dense_grid(-26.0, 1e5)
+    g = np.array(f.map(zs.size)(zs[None])).ravel()
+    err = np.abs(g * sc.erfcx(zs) - 1)
+    # as above, plus scipy's own error (1.2e-15 near z = 0 against the decimal reference)
+    bound = np.where(zs >= 0, 2e-15, 2e-15 + 2.5e-16 * zs**2)
+    assert np.all(err <= bound), f"worst z = {zs[np.argmax(err / bound)]}"
 
 
 # --- log_erfcx: values ------------------------------------------------------------------

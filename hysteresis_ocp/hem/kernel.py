@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..special import erfcx_parts_and_slope, sigmoid
+from ..special import erfcx_exponent, inverse_erfcx_scaled
 
 MODES = ("rate_dependent", "rate_independent", "reversible")
 
@@ -86,27 +86,35 @@ class KernelParameters:
         return math.sqrt(2 / (math.pi * self.gamma * self.eta))
 
 
-def _parts_and_slopes(He, Hc, p: KernelParameters):
-    """erfcx_parts_and_slope of z1 = -a (He + Hc) and z2 = -a (Hc - He)."""
-    return erfcx_parts_and_slope(-p.a * (He + Hc)), erfcx_parts_and_slope(-p.a * (Hc - He))
-
-
-def _parts(He, Hc, p: KernelParameters):
-    """erfcx_parts of z1 and z2 (expressions that do not use the slope drop it)."""
-    return tuple(parts[:3] for parts in _parts_and_slopes(He, Hc, p))
+def _inverse_parts(He, Hc, p: KernelParameters):
+    """((a1, h1, d1), (a2, h2, d2), e, first, (s1, s2)) for z1 = -a (He + Hc) and
+    z2 = -a (Hc - He): 1/erfcx(z_i) = a_i h_i, d_i = d/dz log erfcx(z_i) and a_i =
+    exp(-s_i) (``special.inverse_erfcx_scaled``, ``special.erfcx_exponent``). The a_i
+    come from two exps, of -min(s1, s2) and of e = -|s1 - s2|, e being also the
+    smaller a's ratio to the larger (``first``: a1 is the larger, or equal); the
+    smaller a is their product (one rounding more than its own exp)."""
+    z1, z2 = -p.a * (He + Hc), -p.a * (Hc - He)
+    s1, s2 = erfcx_exponent(z1), erfcx_exponent(z2)
+    first = s1 <= s2
+    s_min, s_max = ca.if_else(first, s1, s2), ca.if_else(first, s2, s1)
+    a_max, e = ca.exp(-s_min), ca.exp(s_min - s_max)
+    a_min = a_max * e
+    a1, a2 = ca.if_else(first, a_max, a_min), ca.if_else(first, a_min, a_max)
+    return ((a1, *inverse_erfcx_scaled(z1, a1)), (a2, *inverse_erfcx_scaled(z2, a2)),
+            e, first, (s1, s2))
 
 
 def log_inverse_erfcx_args(He, Hc, p: KernelParameters):
     """(lg1, lg2) = (-log erfcx(z1), -log erfcx(z2)), the parameter-free parts of the
     log-likelihoods: log p(+-) = log(rate_prefactor) + lg1, likewise p(-+) with lg2."""
-    (s1, _, q1), (s2, _, q2) = _parts(He, Hc, p)
-    return -s1 - ca.log(q1), -s2 - ca.log(q2)
+    (_, h1, _), (_, h2, _), _, _, (s1, s2) = _inverse_parts(He, Hc, p)
+    return ca.log(h1) - s1, ca.log(h2) - s2
 
 
 def switching_rates(He, Hc, p: KernelParameters):
     """Likelihoods (p(+-), p(-+)) in 1/s."""
-    (_, a1, q1), (_, a2, q2) = _parts(He, Hc, p)
-    return p.rate_prefactor * a1 / q1, p.rate_prefactor * a2 / q2
+    g1, g2 = _inverse_erfcx(He, Hc, p)
+    return p.rate_prefactor * g1, p.rate_prefactor * g2
 
 
 def fraction_step(x, He, Hc, dt, p: KernelParameters):
@@ -128,7 +136,7 @@ def local_magnetization(x, He, Hc, p: KernelParameters):
 def kernel_update(x, He, Hc, dt, p: KernelParameters):
     """(x', M') for one step: the fraction after the step and the kernel magnetization
     with that fraction at He. The likelihoods and well averages share one evaluation of
-    1/erfcx per argument (five transcendental calls per kernel in all)."""
+    1/erfcx per argument (three exps and, besides He / eta, three divisions per kernel)."""
     return _update(x, He, Hc, dt, p, slope=False)
 
 
@@ -181,9 +189,17 @@ class _Step:
 
 
 def _step(x, He, Hc, dt, p: KernelParameters, derivatives: bool) -> _Step:
-    (s1, a1, q1, d1), (s2, a2, q2, d2) = _parts_and_slopes(He, Hc, p)
-    g = (a1 / q1, a2 / q2)                       # 1/erfcx(z1), 1/erfcx(z2)
-    x_eq = sigmoid(s1 - s2 + ca.log(q1 / q2))    # p(-+)/(p(+-) + p(-+)), stable
+    (a1, h1, d1), (a2, h2, d2), e, first, _ = _inverse_parts(He, Hc, p)
+    g = (a1 * h1, a2 * h2)                       # 1/erfcx(z1), 1/erfcx(z2)
+    # x_eq = p(-+)/(p(+-) + p(-+)) = g2 / (g1 + g2), both g over the larger a (e the
+    # other's ratio to it): no underflow where both rates do
+    G1, G2 = ca.if_else(first, h1, e * h1), ca.if_else(first, e * h2, h2)
+    # one division for x_eq and 1 - x_eq (the fabs keeps CasADi from folding the
+    # products into two divisions; the sum is positive), the smaller of the two as the
+    # quotient, so that neither it nor its derivative cancels
+    r_eq = ca.fabs(1 / (G1 + G2))
+    low = G2 <= G1
+    x_eq = ca.if_else(low, G2 * r_eq, 1 - G1 * r_eq)
     c = p.rate_prefactor * dt
     decay = ca.exp(-c * (g[0] + g[1]))
     x_new = x_eq + (x - x_eq) * decay
@@ -192,7 +208,8 @@ def _step(x, He, Hc, dt, p: KernelParameters, derivatives: bool) -> _Step:
         return _Step(x_new, M_new, g, decay)
     # dg/dHe = -g d(log erfcx)/dz dz/dHe with dz1/dHe = -a, dz2/dHe = a
     dg = (p.a * g[0] * d1, -p.a * g[1] * d2)
-    dx_eq = -p.a * x_eq * (1 - x_eq) * (d1 + d2)          # x_eq = g2 / (g1 + g2)
+    x_eq_c = ca.if_else(low, 1 - G2 * r_eq, G1 * r_eq)   # 1 - x_eq
+    dx_eq = -p.a * x_eq * x_eq_c * (d1 + d2)               # x_eq = g2 / (g1 + g2)
     dx_new = dx_eq * (1 - decay) - (x - x_eq) * c * (dg[0] + dg[1]) * decay
     return _Step(x_new, M_new, g, decay, dg, dx_new)
 
@@ -218,8 +235,8 @@ def _inverse_erfcx(He, Hc, p: KernelParameters):
     """(1/erfcx(z1), 1/erfcx(z2)) where the mode and options need them, else None."""
     if p.mode != "rate_dependent":
         return None
-    (_, a1, q1), (_, a2, q2) = _parts(He, Hc, p)
-    return a1 / q1, a2 / q2
+    (a1, h1, _), (a2, h2, _), _, _, _ = _inverse_parts(He, Hc, p)
+    return a1 * h1, a2 * h2
 
 
 def _magnetization(x, He, p: KernelParameters, g):
