@@ -121,8 +121,14 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
     HI, Hc = (np.asarray(v, float).ravel() for v in (HI, Hc))
     n = HI.size
     nb = -(-n // block)
-    # the last block filled up with copies of the last kernel (their results are dropped)
-    idx = np.minimum(np.arange(nb * block), n - 1)
+    # kernels in blocks by their up-switching field Hc - HI, so that those near the field
+    # share blocks (on the default grid a third fewer kernels pass through blocks that
+    # call the full kernel); the last block filled up with copies of the last kernel.
+    # Each kernel's rows are computed alone and put back in the grid's order: the same
+    # numbers as in any order
+    order = np.argsort(Hc - HI, kind="stable")
+    idx = order[np.minimum(np.arange(nb * block), n - 1)]
+    back = np.argsort(order).tolist()
     HI_b, Hc_b = HI[idx], Hc[idx]
     update = kernel_update_with_slope if slope else kernel_update
     k = {name: ca.SX.sym(name) for name in ("x", "H", "HI", "Hc", "dt")}
@@ -139,7 +145,7 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
 
     x, H, dt, Zf, Zs = (ca.MX.sym(name, n if name == "x" else 1)
                         for name in ("x", "H", "dt", "Zf", "Zs"))
-    xr = ca.reshape(x[idx.tolist()] if nb * block > n else x, 1, nb * block)
+    xr = ca.reshape(x[idx.tolist()], 1, nb * block)
     U, D = ca.DM(Hc_b - HI_b).T, ca.DM(-Hc_b - HI_b).T       # switching fields up, down
     ds, df = Zs / p.a, Zf / p.a
     up = (H - ds) >= U
@@ -156,8 +162,7 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
     fulls = blocks(some, active, xr, H, HI_r, Hc_r, dt)
     rows = [f_out + (l_out if j == 0 else at_limit * l_out)
             for j, (f_out, l_out) in enumerate(zip(fulls, limits))]
-    if nb * block > n:
-        rows = [v[:, :n] for v in rows]
+    rows = [v[:, back] for v in rows]
     rows[0] = ca.reshape(rows[0], n, 1)
     return ca.Function("hem_grid_active", [x, H, dt, Zf, Zs], rows,
                        ["x", "H", "dt", "Zf", "Zs"], list(_OUTPUTS[:len(rows)]))
