@@ -131,17 +131,19 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
     back = np.argsort(order).tolist()
     HI_b, Hc_b = HI[idx], Hc[idx]
     update = kernel_update_with_slope if slope else kernel_update
-    k = {name: ca.SX.sym(name) for name in ("x", "H", "HI", "Hc", "dt")}
+    # the effective fields He = H + HI are formed once, for the limits and the full
+    # kernels alike (fewer arguments per kernel call)
+    k = {name: ca.SX.sym(name) for name in ("x", "He", "Hc", "dt")}
     full = ca.Function("hem_kernel_full", list(k.values()),
-                       list(update(k["x"], k["H"] + k["HI"], k["Hc"], k["dt"], p)))
+                       list(update(k["x"], k["He"], k["Hc"], k["dt"], p)))
     each = ca.Function.conditional("hem_kernel_if_active", full).map(
-        "hem_block_kernels", "serial", block, [2, 5], [])
-    a, xb, H1, HIb, Hcb, dt1 = (ca.MX.sym(name, *shape) for name, shape in (
-        ("active", (1, block)), ("x", (1, block)), ("H", (1, 1)), ("HI", (1, block)),
-        ("Hc", (1, block)), ("dt", (1, 1))))
-    blk = ca.Function("hem_block", [a, xb, H1, HIb, Hcb, dt1], each(a, xb, H1, HIb, Hcb, dt1))
+        "hem_block_kernels", "serial", block, [4], [])
+    a, xb, Heb, Hcb, dt1 = (ca.MX.sym(name, *shape) for name, shape in (
+        ("active", (1, block)), ("x", (1, block)), ("He", (1, block)), ("Hc", (1, block)),
+        ("dt", (1, 1))))
+    blk = ca.Function("hem_block", [a, xb, Heb, Hcb, dt1], each(a, xb, Heb, Hcb, dt1))
     blocks = ca.Function.conditional("hem_block_if_active", blk).map(
-        "hem_blocks", "serial", nb, [3, 6], [])
+        "hem_blocks", "serial", nb, [5], [])
 
     x, H, dt, Zf, Zs = (ca.MX.sym(name, n if name == "x" else 1)
                         for name in ("x", "H", "dt", "Zf", "Zs"))
@@ -155,11 +157,12 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
     HI_r, Hc_r = ca.DM(HI_b).T, ca.DM(Hc_b).T
     # limits at the fractions 1, 0 or x, times 0 where the kernel is active; there the
     # conditional gives the full kernel and 0 elsewhere: each sum has one term nonzero
-    limits = _limit(up + frozen * xr, H + HI_r, Hc_r, dt, p, slope)
+    He = H + HI_r
+    limits = _limit(up + frozen * xr, He, Hc_r, dt, p, slope)
     active = 1 - at_limit
     flags = ca.SX.sym("active", 1, block)
     some = ca.Function("hem_block_some", [flags], [ca.sum2(flags) > 0]).map(nb)(active)
-    fulls = blocks(some, active, xr, H, HI_r, Hc_r, dt)
+    fulls = blocks(some, active, xr, He, Hc_r, dt)
     rows = [f_out + (l_out if j == 0 else at_limit * l_out)
             for j, (f_out, l_out) in enumerate(zip(fulls, limits))]
     rows = [v[:, back] for v in rows]
