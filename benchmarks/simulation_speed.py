@@ -2,6 +2,7 @@
 
 Run:  python benchmarks/simulation_speed.py [--seconds 1.0] [--rounds 3] [--baseline REV]
       [--hem-steps 73000] [--hem-baseline-steps 2000] [--no-baseline] [--runner-build]
+      [--outputs]
 
 Cases, each timed by CPU time (time.process_time) in a fresh process per round, this
 code and the baseline alternating (``git archive REV`` of the package into a temporary
@@ -18,7 +19,10 @@ folder; default REV: the fork point of HEAD from main):
   virtual machine, about 12 minutes for 73 000 steps: it is timed over
   ``--hem-baseline-steps`` and scaled to the same count (marked "scaled").
 
-Medians and ranges over the rounds are printed. ``--active-counts`` prints instead, for
+Medians and ranges over the rounds are printed. ``--outputs`` prints instead, for the
+default, rod and rig configs, how far this code's outputs are from the baseline's (largest
+difference over the peak-to-peak of each output, for a drive of 300 Hz and 1100 Hz sines
+after the magnetization protocol). ``--active-counts`` prints instead, for
 each plant, how many kernels are away from their limits (so evaluated in full) at the
 fields of the drive's samples, on average. ``--runner-build`` prints instead how long
 building ``mapaccum(n)`` of the default plant step takes for several n (why the runner
@@ -83,8 +87,51 @@ def _hem(steps: int) -> dict:
     return {"build_s": build, "cpu_s": time.process_time() - t0, "steps": steps}
 
 
+def _outputs(config: str, seconds: float, path: str) -> dict:
+    """The outputs of a drive after the protocol, saved to ``path`` (npz)."""
+    from hysteresis_ocp.config import load_config
+    from hysteresis_ocp.plant import Actuator
+    from hysteresis_ocp.plant.protocol import prepare
+
+    act = Actuator(load_config(config))
+    prepared = prepare(act)
+    t = act.dt * np.arange(int(round(seconds / act.dt)))
+    u = 0.8 * np.sin(2 * np.pi * 300 * t) + 0.3 * np.sin(2 * np.pi * 1100 * t)
+    res = act.simulate(u, s0=prepared.state)
+    np.savez(path, **{k: res[k] for k in act.outputs})
+    return {}
+
+
+OUTPUT_CONFIGS = ("oty77.yaml", "oty77-rod.yaml", "oty77-rig.yaml")
+
+
+def compare_outputs(codes: dict, seconds: float, tmp: str) -> None:
+    (label, path), (base_label, base_path) = codes.items()
+    print(f"largest |{label} - {base_label}| over the peak-to-peak, {seconds:g} s of drive")
+    for config in OUTPUT_CONFIGS:
+        runs = []
+        for j, tree in enumerate((path, base_path)):
+            target = str(Path(tmp) / f"out{j}.npz")
+            _run(tree, f"outputs:{config}:{target}", seconds, 0)
+            runs.append(dict(np.load(target)))
+        parts = []
+        for key, new in runs[0].items():
+            old = runs[1][key]
+            span = np.ptp(old[np.isfinite(old)]) or 1.0
+            ok = np.isfinite(old) & np.isfinite(new)
+            if not np.array_equal(np.isfinite(old), np.isfinite(new)):
+                parts.append(f"{key} NaN pattern differs")
+            elif not np.array_equal(old, new, equal_nan=True):
+                parts.append(f"{key} {np.max(np.abs(new[ok] - old[ok])) / span:.1e}")
+        print(f"{config:16s} " + (", ".join(parts) if parts else "bitwise identical"))
+
+
 def worker(args) -> None:
-    out = _hem(args.steps) if args.case == "hem" else _plant(args.case, args.seconds)
+    if args.case.startswith("outputs:"):
+        _, config, path = args.case.split(":", 2)
+        out = _outputs(config, args.seconds, path)
+    else:
+        out = _hem(args.steps) if args.case == "hem" else _plant(args.case, args.seconds)
     print(json.dumps(out))
 
 
@@ -163,6 +210,7 @@ def main():
     p.add_argument("--cases", default="default 8x32,fine 16x64,rig 24x96,hem")
     p.add_argument("--runner-build", action="store_true")
     p.add_argument("--active-counts", action="store_true")
+    p.add_argument("--outputs", action="store_true", help="compare outputs with the baseline")
     p.add_argument("--worker", help=argparse.SUPPRESS)
     p.add_argument("--steps", type=int, default=0, help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -183,6 +231,10 @@ def main():
                 ["git", "-C", str(ROOT), "merge-base", "HEAD", "main"],
                 capture_output=True, text=True, check=True).stdout.strip()
             codes[f"baseline {rev[:8]}"] = _baseline_tree(rev, tmp)
+        if args.outputs:
+            if args.no_baseline:
+                p.error("--outputs compares with a baseline")
+            return compare_outputs(codes, args.seconds, tmp)
         print(f"CPU time, median (range) of {args.rounds} processes each; "
               f"{args.seconds:g} s of drive; real-time factor = signal s / CPU s")
         for case in cases:

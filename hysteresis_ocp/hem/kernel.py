@@ -122,8 +122,9 @@ def fraction_step(x, He, Hc, dt, p: KernelParameters):
 
     Exact solution of dx/dt = -p(+-) x + p(-+) (1 - x) for constant rates:
     x' = x_eq + (x - x_eq) exp(-(p(+-) + p(-+)) dt). Unconditionally stable and smooth; the
-    equilibrium is a logistic function of the log-rate difference, so it stays defined
-    when both rates underflow (deep inside the hysteresis band the fraction is frozen).
+    equilibrium p(-+)/(p(+-) + p(-+)) is formed from both rates over the larger one's
+    exp(-z^2) factor, so it stays defined when both rates underflow (deep inside the
+    hysteresis band the fraction is frozen).
     """
     return kernel_update(x, He, Hc, dt, p)[0]
 
