@@ -8,8 +8,8 @@ rate-dependent kernel (``kernel.py``) equals one of its limits to far below roun
 * saturated down, He far below (z1 >= Zs): x' = 0;
 
 and in each M' = He/eta + M_R (2 x' - 1) and dM'/dH = 1/eta, which is the kernel in its
-"reversible" mode at that x'. Those limits replace the full kernel (five transcendental
-calls and a few hundred operations) wherever they hold; the full kernel is reached
+"reversible" mode at that x'. Those limits replace the full kernel (three exps, four
+divisions and a few hundred operations) wherever they hold; the full kernel is reached
 through a CasADi conditional, so generated C really skips it (an SX ``if_else`` would
 compute both sides). Both are the kernel module's expressions; nothing of the kernel is
 written twice.

@@ -90,7 +90,7 @@ def _inverse_parts(He, Hc, p: KernelParameters):
     """((a1, h1, d1), (a2, h2, d2), e, first, (s1, s2)) for z1 = -a (He + Hc) and
     z2 = -a (Hc - He): 1/erfcx(z_i) = a_i h_i, d_i = d/dz log erfcx(z_i) and a_i =
     exp(-s_i) (``special.inverse_erfcx_scaled``, ``special.erfcx_exponent``). The a_i
-    come from two exps, of -min(s1, s2) and of e = -|s1 - s2|, e being also the
+    come from two exps, exp(-min(s1, s2)) and e = exp(-|s1 - s2|), e being also the
     smaller a's ratio to the larger (``first``: a1 is the larger, or equal); the
     smaller a is their product (one rounding more than its own exp)."""
     z1, z2 = -p.a * (He + Hc), -p.a * (Hc - He)
