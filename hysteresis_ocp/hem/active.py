@@ -8,8 +8,8 @@ rate-dependent kernel (``kernel.py``) equals one of its limits to far below roun
 * saturated down, He far below (z1 >= Zs): x' = 0;
 
 and in each M' = He/eta + M_R (2 x' - 1) and dM'/dH = 1/eta, which is the kernel in its
-"reversible" mode at that x'. Those limits replace the full kernel (five transcendental
-calls and a few hundred operations) wherever they hold; the full kernel is reached
+"reversible" mode at that x'. Those limits replace the full kernel (three exps, four
+divisions and a few hundred operations) wherever they hold; the full kernel is reached
 through a CasADi conditional, so generated C really skips it (an SX ``if_else`` would
 compute both sides). Both are the kernel module's expressions; nothing of the kernel is
 written twice.
@@ -121,25 +121,33 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
     HI, Hc = (np.asarray(v, float).ravel() for v in (HI, Hc))
     n = HI.size
     nb = -(-n // block)
-    # the last block filled up with copies of the last kernel (their results are dropped)
-    idx = np.minimum(np.arange(nb * block), n - 1)
+    # kernels in blocks by their up-switching field Hc - HI, so that those near the field
+    # share blocks (on the default grid a third fewer kernels pass through blocks that
+    # call the full kernel); the last block filled up with copies of the last kernel.
+    # Each kernel's rows are computed alone and put back in the grid's order: the same
+    # numbers as in any order
+    order = np.argsort(Hc - HI, kind="stable")
+    idx = order[np.minimum(np.arange(nb * block), n - 1)]
+    back = np.argsort(order).tolist()
     HI_b, Hc_b = HI[idx], Hc[idx]
     update = kernel_update_with_slope if slope else kernel_update
-    k = {name: ca.SX.sym(name) for name in ("x", "H", "HI", "Hc", "dt")}
+    # the effective fields He = H + HI are formed once, for the limits and the full
+    # kernels alike (fewer arguments per kernel call)
+    k = {name: ca.SX.sym(name) for name in ("x", "He", "Hc", "dt")}
     full = ca.Function("hem_kernel_full", list(k.values()),
-                       list(update(k["x"], k["H"] + k["HI"], k["Hc"], k["dt"], p)))
+                       list(update(k["x"], k["He"], k["Hc"], k["dt"], p)))
     each = ca.Function.conditional("hem_kernel_if_active", full).map(
-        "hem_block_kernels", "serial", block, [2, 5], [])
-    a, xb, H1, HIb, Hcb, dt1 = (ca.MX.sym(name, *shape) for name, shape in (
-        ("active", (1, block)), ("x", (1, block)), ("H", (1, 1)), ("HI", (1, block)),
-        ("Hc", (1, block)), ("dt", (1, 1))))
-    blk = ca.Function("hem_block", [a, xb, H1, HIb, Hcb, dt1], each(a, xb, H1, HIb, Hcb, dt1))
+        "hem_block_kernels", "serial", block, [4], [])
+    a, xb, Heb, Hcb, dt1 = (ca.MX.sym(name, *shape) for name, shape in (
+        ("active", (1, block)), ("x", (1, block)), ("He", (1, block)), ("Hc", (1, block)),
+        ("dt", (1, 1))))
+    blk = ca.Function("hem_block", [a, xb, Heb, Hcb, dt1], each(a, xb, Heb, Hcb, dt1))
     blocks = ca.Function.conditional("hem_block_if_active", blk).map(
-        "hem_blocks", "serial", nb, [3, 6], [])
+        "hem_blocks", "serial", nb, [5], [])
 
     x, H, dt, Zf, Zs = (ca.MX.sym(name, n if name == "x" else 1)
                         for name in ("x", "H", "dt", "Zf", "Zs"))
-    xr = ca.reshape(x[idx.tolist()] if nb * block > n else x, 1, nb * block)
+    xr = ca.reshape(x[idx.tolist()], 1, nb * block)
     U, D = ca.DM(Hc_b - HI_b).T, ca.DM(-Hc_b - HI_b).T       # switching fields up, down
     ds, df = Zs / p.a, Zf / p.a
     up = (H - ds) >= U
@@ -149,15 +157,15 @@ def active_grid_function(p: KernelParameters, HI, Hc, slope: bool,
     HI_r, Hc_r = ca.DM(HI_b).T, ca.DM(Hc_b).T
     # limits at the fractions 1, 0 or x, times 0 where the kernel is active; there the
     # conditional gives the full kernel and 0 elsewhere: each sum has one term nonzero
-    limits = _limit(up + frozen * xr, H + HI_r, Hc_r, dt, p, slope)
+    He = H + HI_r
+    limits = _limit(up + frozen * xr, He, Hc_r, dt, p, slope)
     active = 1 - at_limit
     flags = ca.SX.sym("active", 1, block)
     some = ca.Function("hem_block_some", [flags], [ca.sum2(flags) > 0]).map(nb)(active)
-    fulls = blocks(some, active, xr, H, HI_r, Hc_r, dt)
+    fulls = blocks(some, active, xr, He, Hc_r, dt)
     rows = [f_out + (l_out if j == 0 else at_limit * l_out)
             for j, (f_out, l_out) in enumerate(zip(fulls, limits))]
-    if nb * block > n:
-        rows = [v[:, :n] for v in rows]
+    rows = [v[:, back] for v in rows]
     rows[0] = ca.reshape(rows[0], n, 1)
     return ca.Function("hem_grid_active", [x, H, dt, Zf, Zs], rows,
                        ["x", "H", "dt", "Zf", "Zs"], list(_OUTPUTS[:len(rows)]))
