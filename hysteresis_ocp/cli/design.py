@@ -22,7 +22,6 @@ from ..ocp.problem import sine_reference
 from ..plant import build_plant
 from .common import add_output_options, check_positive, read_dac_csv, rig_limits, warn_limits
 
-DEFAULT_PLANT = "oty77-rig.yaml"
 
 
 def _config_options(p) -> None:
@@ -30,19 +29,34 @@ def _config_options(p) -> None:
                    help="design config (YAML): its control.pi gains are 'the paper's'; "
                         "default: the packaged oty77.yaml")
     p.add_argument("--plant", metavar="PATH", default=None,
-                   help=f"config of the rig the controller runs on; default: {DEFAULT_PLANT} "
-                        "(the mismatched virtual rig of the packaged actuator) for the "
-                        "packaged configs, and the --config actuator itself for your own")
+                   help="config of the rig the controller runs on; default: a packaged "
+                        "config's packaged mismatched rig (oty77-rig.yaml for the "
+                        "magnetostrictive configs, pzt-stack-rig.yaml for the stack's), and "
+                        "the --config actuator itself for your own")
 
 
 def _design_and_plant(args):
     """The design config and the rig: a user's own actuator (--config) is its own rig
-    unless --plant names another; only the packaged actuator has a mismatched rig."""
+    unless --plant names another; a packaged config's rig is its packaged mismatched rig
+    (``packaged_rig``)."""
     design = load_config(args.config)
     path = resolve_config_path(args.config)
     packaged = path.resolve().parent == packaged_config_dir().resolve()
-    plant = args.plant or (DEFAULT_PLANT if packaged else args.config)
+    plant = args.plant or (packaged_rig(path) if packaged else args.config)
     return design, load_config(plant)
+
+
+def packaged_rig(path) -> str:
+    """The packaged rig of the packaged config at ``path``: NAME-rig.yaml for the longest
+    leading part NAME of its stem ("-"-separated) that has one (oty77-rod.yaml ->
+    oty77-rig.yaml, pzt-stack-identified.yaml -> pzt-stack-rig.yaml); the config itself
+    if none has (a rig is its own)."""
+    parts = Path(path).stem.split("-")
+    for k in range(len(parts), 0, -1):
+        rig = packaged_config_dir() / ("-".join(parts[:k]) + "-rig.yaml")
+        if rig.exists():
+            return str(rig)
+    return str(path)
 
 
 def _gain_options(p) -> None:
