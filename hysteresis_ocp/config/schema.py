@@ -449,6 +449,34 @@ class InversePI(Section):
     K_I_per_s: float = bounded(0, 1e6, "integral gain, m per (m s) of error", default=2930.0)
 
 
+class HybridLTV(Section):
+    """The perturbation feedback of controller hybrid_ltv: LQG gains designed along the
+    optimal trajectory of the design model, linearized there (an LTV LQR and an LTV
+    Kalman filter; docs/control.md, "hybrid_ltv"). The LQR weighs the measured output's
+    deviation from its nominal against the command's: cost sum (dy/output_scale_m)^2 +
+    (du/input_scale_V)^2. The Kalman filter's model: the design model plus an input
+    disturbance (a random walk, and optionally oscillators at the reference's harmonics),
+    white input noise and measurement noise."""
+
+    output_scale_m: float = bounded(0, 1.0, "output deviation weighed as input_scale_V of "
+                                    "command deviation, m", low_open=True, default=1e-8)
+    input_scale_V: float = bounded(0, 100.0, "command deviation weighed as output_scale_m of "
+                                   "output deviation, V", low_open=True, default=1.0)
+    measurement_noise_m: float = bounded(0, 1.0, "rms noise of the measured displacement per "
+                                         "sample, m (the rig's probe: about 10 nm)",
+                                         low_open=True, default=1e-8)
+    input_noise_V: float = bounded(0, 100.0, "rms white noise at the DAC input per sample, V "
+                                   "(the model's error seen as an input)", default=1e-3)
+    disturbance_step_V: float = bounded(0, 100.0, "rms step per sample of the input "
+                                        "disturbance's random walk, V (its integral action)",
+                                        default=1e-3)
+    harmonics: int = Field(0, ge=0, le=20, description="oscillators at 1..harmonics times the "
+                           "reference's fundamental in the input disturbance (the internal "
+                           "model of a periodic mismatch); 0: the random walk only")
+    harmonic_step_V: float = bounded(0, 100.0, "rms step per sample of each harmonic "
+                                     "oscillator's state, V", default=1e-3)
+
+
 class Control(Section):
     """Feedback on the rig (Section 4): the PI controller and the perturbation loop (33)."""
 
@@ -457,6 +485,7 @@ class Control(Section):
         None, description="gains of the perturbation loop (33)-(34) of the controllers "
         "that add feedback to an optimal feedforward (hybrid); default: control.pi's")
     inverse_pi: InversePI = InversePI()
+    hybrid_ltv: HybridLTV = HybridLTV()
 
 
 class PlantConfig(Section):

@@ -9,7 +9,8 @@ and hybrid (33)-(34) control on the plant's own step, and the PI design (Figures
 from .closed_loop import ClosedLoop, ClosedLoopResult
 from .controllers import CONTROLLERS, Controller, controller, register
 from .inverse_pi import InversePI        # registers inverse_pi
+from .hybrid_ltv import HybridLTV        # registers hybrid_ltv
 from .pi import PIGains
 
-__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "Controller", "InversePI", "PIGains",
+__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "Controller", "HybridLTV", "InversePI", "PIGains",
            "controller", "register"]

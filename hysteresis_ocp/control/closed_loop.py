@@ -115,7 +115,8 @@ class ClosedLoop:
         ``law.preview(model)``); gains = [K_P, K_I] in SI; y_off:
         the remnant the rig subtracts from its raw measurement (m); out = [u_k, e_k,
         flag_k (``Controller.command``), plant outputs at t_k+1 (raw, as
-        ``Plant.outputs``)]."""
+        ``Plant.outputs``)]; with a controller's schedule (``law.schedule_size``) a last
+        input ``schedule``, its column of the sample."""
         ns = self.act.layout.size
         law = law or find_controller("pi")
         nc = law.state_size(model)
@@ -124,15 +125,21 @@ class ClosedLoop:
         u_ff, gains = ca.MX.sym("u_ff"), ca.MX.sym("gains", 2)
         y_off, noise = ca.MX.sym("y_off"), ca.MX.sym("noise", 2)
         s, state, y_meas = w[:ns], w[ns:ns + nc], w[ns + nc]
+        inputs = [w, r, r_next, u_ff, gains, y_off, noise]
+        names = ["w", "r", "r_next", "u_ff", "gains", "y_off", "noise"]
+        extra = {}
+        if law.schedule_size(model):
+            extra["schedule"] = ca.MX.sym("schedule", law.schedule_size(model))
+            inputs.append(extra["schedule"])
+            names.append("schedule")
         u, e, state_next, flag = law.command(r, r_next, y_meas, u_ff, state,
-                                             PIGains(gains[0], gains[1]), self.dt, model)
+                                             PIGains(gains[0], gains[1]), self.dt, model,
+                                             **extra)
         s_next, out = self.act.step_function(s, u, noise)
         y_meas_next = out[self.act.outputs.index("y_meas")] - y_off
-        return ca.Function("loop_step", [w, r, r_next, u_ff, gains, y_off, noise],
+        return ca.Function("loop_step", inputs,
                            [ca.vertcat(s_next, state_next, y_meas_next),
-                            ca.vertcat(u, e, flag, out)],
-                           ["w", "r", "r_next", "u_ff", "gains", "y_off", "noise"],
-                           ["w_next", "out"])
+                            ca.vertcat(u, e, flag, out)], names, ["w_next", "out"])
 
     def runner(self, law: Controller | None = None, model=None, model_key: str = "") -> Accumulator:
         """The loop step with ``law`` (and its design ``model``, keyed by ``model_key``)
@@ -215,10 +222,12 @@ class ClosedLoop:
         w0 = np.concatenate([prep.state, law.initial_state(model),
                              [y_meas0 - prep.y_meas_remnant]])
         tile = lambda v: np.tile(np.reshape(v, (-1, 1)), (1, n))  # noqa: E731
+        schedule = ([law.schedule(model, uff, target, r)] if law.schedule_size(model) else [])
         W, Y = self.runner(law, model, model_key).run(
             w0, target[:-1].reshape(1, -1), preview_window(target, law.preview(model), online),
             uff.reshape(1, -1),
-            tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]), tile(prep.y_meas_remnant), noise)
+            tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]), tile(prep.y_meas_remnant), noise,
+            *schedule)
         first = self.act.outputs_at(prep.state)
         first["y_meas"] = y_meas0
         sig = {k: np.concatenate([[first[k]], Y[3 + j]]) for j, k in enumerate(self.act.outputs)}

@@ -88,6 +88,17 @@ class Controller:
         """The controller's state at the start of the drive."""
         return np.zeros(self.state_size(model))
 
+    def schedule_size(self, model) -> int:
+        """How many values per sample ``command`` reads of a schedule computed before the
+        run (``schedule``; 0: none, ``command`` is called without one)."""
+        return 0
+
+    def schedule(self, model, u_ff, y_nominal, reference) -> np.ndarray:
+        """(schedule_size, n) values fed to ``command`` at samples 0..n-1 (``schedule=``, a
+        column per sample): what a time-varying law designs offline from the feedforward
+        u*_0..u*_n-1, the output fed back about y*_0..y*_n and the reference r_0..r_n."""
+        return np.zeros((0, np.size(u_ff)))
+
     def command(self, y_star, y_next, y_meas, u_ff, state, gains: PIGains, dt: float, model):
         """One sample of the loop: (u_k, e_k, state_k+1, flag_k) as CasADi expressions,
         from the output fed back about at t_k (``y_star``) and ahead of it (``y_next``,
