@@ -14,7 +14,7 @@ plant: ../configs/oty77-rig.yaml
 design_overrides:
   ocp: {output: measurement}
   control: {pi: {K_P_V_per_ppm: 0.0108, integral_time_s: 30.0}}   # as table3.yaml
-controllers: [pi, open_loop, hybrid, inverse_pi]
+controllers: [pi, open_loop, hybrid, inverse_pi, hybrid_ltv]
 calibration: {method: output_scale}
 reference: {amplitude_m: 30.0e-6, periods: 4.25}
 cases:

@@ -459,22 +459,27 @@ class HybridLTV(Section):
     white input noise and measurement noise."""
 
     output_scale_m: float = bounded(0, 1.0, "output deviation weighed as input_scale_V of "
-                                    "command deviation, m", low_open=True, default=1e-8)
+                                    "command deviation, m", low_open=True, default=1e-6)
     input_scale_V: float = bounded(0, 100.0, "command deviation weighed as output_scale_m of "
                                    "output deviation, V", low_open=True, default=1.0)
     measurement_noise_m: float = bounded(0, 1.0, "rms noise of the measured displacement per "
                                          "sample, m (the rig's probe: about 10 nm)",
                                          low_open=True, default=1e-8)
     input_noise_V: float = bounded(0, 100.0, "rms white noise at the DAC input per sample, V "
-                                   "(the model's error seen as an input)", default=1e-3)
+                                   "(the model's error seen as an input)", default=1e-4)
     disturbance_step_V: float = bounded(0, 100.0, "rms step per sample of the input "
                                         "disturbance's random walk, V (its integral action)",
-                                        default=1e-3)
-    harmonics: int = Field(0, ge=0, le=20, description="oscillators at 1..harmonics times the "
-                           "reference's fundamental in the input disturbance (the internal "
-                           "model of a periodic mismatch); 0: the random walk only")
+                                        default=1e-4)
+    harmonics: int = Field(20, ge=0, le=50, description="oscillators in the input "
+                           "disturbance at 1..harmonics times the reference's fundamental "
+                           "(the internal model of a periodic mismatch), those up to "
+                           "harmonics_up_to_Hz; 0: the random walk only")
+    harmonics_up_to_Hz: float = bounded(0, 1e6, "highest harmonic modelled, Hz (below the "
+                                        "loop's phase crossover; and below Nyquist)",
+                                        low_open=True, default=2000.0)
     harmonic_step_V: float = bounded(0, 100.0, "rms step per sample of each harmonic "
-                                     "oscillator's state, V", default=1e-3)
+                                     "oscillator's state, V (how fast it learns the "
+                                     "periodic error)", default=3e-5)
 
 
 class Control(Section):

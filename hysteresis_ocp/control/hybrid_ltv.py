@@ -4,7 +4,7 @@ designed along the optimal trajectory (the paper's hybrid (33)-(34) with the PI 
 Offline, before the run (``HybridLTV.schedule``): the design model is driven by u* from
 its state after the protocol (the nominal trajectory s*, whose measurement is the
 nominal about which the hybrid feeds back) and its sample step is linearized along it,
-A_k = df/ds, B_k = df/du at (s*_k, u*_k): the hysteresis slope dM/dH enters A_k and B_k
+A_k = df/ds, B_k = df/du at (s*_k, u*_k) (central differences): the hysteresis slope dM/dH enters A_k and B_k
 and varies along the cycle. The model is augmented with an input disturbance d (a
 random walk, plus ``harmonics`` oscillators at the reference's fundamental and its
 multiples: the internal model of a periodic mismatch). On it, a finite-horizon LQR
@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from ..plant.base import Plant
 from ..plant.protocol import prepare
@@ -39,12 +40,12 @@ from .pi import ZERO, PIGains
 @dataclass(frozen=True, eq=False)
 class LTVDesign:
     """What hybrid_ltv runs of the design model: the plant, its state after the protocol,
-    the ``control.hybrid_ltv`` settings and the step's compiled Jacobians."""
+    the ``control.hybrid_ltv`` settings and its unrounded step (``ltv.smooth_step``)."""
 
     plant: Plant
     state0: np.ndarray
     settings: object
-    jac: ca.Function
+    step: ca.Function
 
     @property
     def nx(self) -> int:
@@ -64,25 +65,40 @@ class LTVDesign:
 
 
 def fundamental_Hz(reference: np.ndarray, dt: float) -> float:
-    """The reference's fundamental: the peak of its zero-padded periodogram (mean
-    removed), to 1/64 of the record's frequency resolution."""
-    r = np.asarray(reference, float) - np.mean(reference)
+    """The reference's fundamental: the frequency of the sine (with a mean) that fits the
+    reference best in least squares, from the sample before its first nonzero one (the
+    lead-in's zeros left out), searched near the peak of its zero-padded periodogram.
+    Exact for a sampled sine; the dominant frequency of any other reference."""
+    r = np.asarray(reference, float)
+    nonzero = np.flatnonzero(r)
+    r = r[max(nonzero[0] - 1, 0):] if nonzero.size else r
     m = 64 * r.size
-    spectrum = np.abs(np.fft.rfft(r, m))
-    return float(np.argmax(spectrum[1:]) + 1) / (m * dt)
+    step = 1.0 / (m * dt)
+    coarse = float(np.argmax(np.abs(np.fft.rfft(r - r.mean(), m))[1:]) + 1) * step
+    k = np.arange(r.size)
+
+    def residual(f):
+        X = np.column_stack([np.sin(2 * np.pi * f * dt * k), np.cos(2 * np.pi * f * dt * k),
+                             np.ones(r.size)])
+        return float(np.sum((r - X @ np.linalg.lstsq(X, r, rcond=None)[0]) ** 2))
+
+    found = minimize_scalar(residual, bounds=(coarse - 2 * step, coarse + 2 * step),
+                            method="bounded", options={"xatol": 1e-10 * coarse})
+    return float(found.x)
 
 
-def disturbance_dynamics(harmonics: int, f0_Hz: float, dt: float) -> np.ndarray:
-    """A_d: the random walk (1) and rotations by 2 pi h f0 dt, h = 1..harmonics."""
-    blocks = [np.eye(1)]
-    for h in range(1, harmonics + 1):
-        c, s = np.cos(2 * np.pi * h * f0_Hz * dt), np.sin(2 * np.pi * h * f0_Hz * dt)
-        blocks.append(np.array([[c, -s], [s, c]]))
+def disturbance_dynamics(harmonics: int, f0_Hz: float, dt: float, up_to_Hz: float) -> np.ndarray:
+    """A_d: the random walk (1) and rotations by 2 pi h f0 dt for the harmonics h =
+    1..harmonics up to ``up_to_Hz`` and below Nyquist; a slot above them is zero (its
+    state stays 0)."""
     nd = 1 + 2 * harmonics
-    Ad, i = np.zeros((nd, nd)), 0
-    for b in blocks:
-        Ad[i:i + b.shape[0], i:i + b.shape[0]] = b
-        i += b.shape[0]
+    Ad = np.zeros((nd, nd))
+    Ad[0, 0] = 1.0
+    for h in range(1, harmonics + 1):
+        if h * f0_Hz > min(up_to_Hz, 0.5 / dt) or f0_Hz <= 0:
+            continue
+        c, s = np.cos(2 * np.pi * h * f0_Hz * dt), np.sin(2 * np.pi * h * f0_Hz * dt)
+        Ad[2 * h - 1:2 * h + 1, 2 * h - 1:2 * h + 1] = [[c, -s], [s, c]]
     return Ad
 
 
@@ -114,7 +130,7 @@ def design_gains(model: LTVDesign, traj: ltv.Trajectory, Ad: np.ndarray):
     W = np.zeros((n, na, na))
     W[:, :nx, :nx] = Bs[:, :nx] @ Bs[:, :nx].transpose(0, 2, 1) * p.input_noise_V ** 2
     W[:, nx, nx] = p.disturbance_step_V ** 2
-    idx = np.arange(nx + 1, na)
+    idx = nx + 1 + np.flatnonzero(np.any(Ad[1:] != 0, axis=1))     # the oscillators in use
     W[:, idx, idx] = p.harmonic_step_V ** 2
     V = np.array([[p.measurement_noise_m ** 2]])
     M, _ = ltv.kalman_gains(As, Cs, W, V, W[0])
@@ -129,7 +145,7 @@ class HybridLTV(Controller):
 
     def model_of(self, design: Plant) -> LTVDesign:
         return LTVDesign(design, prepare(design).state, design.cfg.control.hybrid_ltv,
-                         ltv.step_jacobians(design))
+                         ltv.smooth_step(design))
 
     def model_key(self, model: LTVDesign) -> str:
         data = repr(model.settings.model_dump()).encode() + model.state0.tobytes()
@@ -146,9 +162,10 @@ class HybridLTV(Controller):
 
     def schedule(self, model: LTVDesign, u_ff, y_nominal, reference) -> np.ndarray:
         dt = model.plant.dt
-        traj = ltv.linearize_along(model.plant, u_ff, model.state0, model.jac)
+        traj = ltv.linearize_along(model.plant, u_ff, model.state0, model.step)
         f0 = fundamental_Hz(reference, dt) if model.settings.harmonics else 0.0
-        Ad = disturbance_dynamics(model.settings.harmonics, f0, dt)
+        Ad = disturbance_dynamics(model.settings.harmonics, f0, dt,
+                                  model.settings.harmonics_up_to_Hz)
         K, M = design_gains(model, traj, Ad)
         n = traj.u.size
         return np.vstack([traj.S[:, :n], K.T, M.T, np.tile(Ad.reshape(-1, 1, order="F"), (1, n))])

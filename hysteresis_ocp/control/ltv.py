@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..codegen import mapped
 from ..plant.base import Plant, build_plant
 
 
@@ -35,18 +34,10 @@ class Trajectory:
     C: np.ndarray
 
 
-def step_jacobians(act: Plant) -> ca.Function:
-    """jac(s, u) -> (A, B): the Jacobians of ``act``'s sample step (its equations
-    without the DAC and ADC rounding, whose derivatives are zero almost everywhere) in
-    the state and the DAC input. CasADi's virtual machine evaluates them (about 30 ms a
-    sample on the default design model): generated C of the dense Jacobians takes gcc
-    minutes and a gigabyte to build, more than a run's worth of evaluations."""
-    smooth = build_plant(act.cfg, quantize=False, compiled=False)
-    s, u = ca.MX.sym("s", act.layout.size), ca.MX.sym("u")
-    s_next, _ = smooth.step_function(s, u, ca.DM.zeros(2))
-    jac = ca.Function("step_jacobians", [s, u],
-                      [ca.densify(ca.jacobian(s_next, s)), ca.densify(ca.jacobian(s_next, u))])
-    return jac
+def smooth_step(act: Plant) -> ca.Function:
+    """``act``'s sample step without the DAC and ADC rounding (whose derivatives are zero
+    almost everywhere), compiled."""
+    return build_plant(act.cfg, quantize=False).step_function
 
 
 def measurement_row(act: Plant) -> np.ndarray:
@@ -56,17 +47,41 @@ def measurement_row(act: Plant) -> np.ndarray:
     return C
 
 
-def linearize_along(act: Plant, u: np.ndarray, s0: np.ndarray, jac: ca.Function | None = None) -> Trajectory:
+def linearize_along(act: Plant, u: np.ndarray, s0: np.ndarray, step: ca.Function | None = None,
+                    relative_step: float = 1e-6, block: int = 64) -> Trajectory:
     """The nominal trajectory of ``act`` (its own step, noise-free) driven by ``u`` from
-    ``s0``, and the Jacobians of the step along it."""
+    ``s0``, and the Jacobians of the unrounded step (``smooth_step``) along it.
+
+    Central differences of the step, each state moved by ``relative_step`` times its
+    largest magnitude along the trajectory (1 for a state that stays at 0), the input by
+    ``relative_step`` V. Not the step's automatic derivative: the coil's field solve is an
+    iteration with an early exit and bisection near kernel flips, and differentiating
+    the iterations gives the derivative of the last iterate, which at a bisection step is
+    not the solution's (off by up to the whole entry in the drive and M columns, the
+    iteration's starting values)."""
     u = np.asarray(u, float).ravel()
-    sim = act.simulate(u, s0=s0, noise=np.zeros((2, u.size)), keep_states=True)
+    n, nx = u.size, act.layout.size
+    sim = act.simulate(u, s0=s0, noise=np.zeros((2, n)), keep_states=True)
     S = sim.states
-    jac = jac or step_jacobians(act)
-    nx = act.layout.size
-    A_all, B_all = mapped(jac, u.size)(S[:, :-1], u.reshape(1, -1))
-    A = np.array(A_all).reshape(nx, u.size, nx).transpose(1, 0, 2)
-    B = np.array(B_all).T.reshape(u.size, nx, 1)
+    f = step or smooth_step(act)
+    h = relative_step * np.where(np.abs(S).max(axis=1) > 0, np.abs(S).max(axis=1), 1.0)
+    D = np.hstack([np.diag(h), np.zeros((nx, 1))])               # (nx, nx + 1)
+    du = np.concatenate([np.zeros(nx), [relative_step]])
+    A, B = np.empty((n, nx, nx)), np.empty((n, nx, 1))
+    for a in range(0, n, block):
+        ks = np.arange(a, min(a + block, n))
+        m = ks.size * (nx + 1)
+        Sp = (np.repeat(S[:, ks], nx + 1, axis=1) + np.tile(D, ks.size))
+        Sm = (np.repeat(S[:, ks], nx + 1, axis=1) - np.tile(D, ks.size))
+        up = np.repeat(u[ks], nx + 1) + np.tile(du, ks.size)
+        um = np.repeat(u[ks], nx + 1) - np.tile(du, ks.size)
+        g = f.map(2 * m)
+        out = np.array(g(np.hstack([Sp, Sm]), np.concatenate([up, um]).reshape(1, -1),
+                         np.zeros((2, 2 * m)))[0])
+        J = (out[:, :m] - out[:, m:]).reshape(nx, ks.size, nx + 1)
+        J /= 2 * np.concatenate([h, [relative_step]])[None, None, :]
+        A[ks] = J[:, :, :nx].transpose(1, 0, 2)
+        B[ks] = J[:, :, nx:].transpose(1, 0, 2)
     return Trajectory(S, u, A, B, measurement_row(act))
 
 

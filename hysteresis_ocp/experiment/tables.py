@@ -112,7 +112,9 @@ def _calibration_lines(records: list[dict], spec) -> list[str]:
             and r.get("ocp", {}).get("solved_in", r["id"]) == r["id"]]
     if not cals:
         return []
-    ctls = [c for c in spec.controllers if CONTROLLERS[c].feedforward]   # what it calibrates
+    # what it calibrates, of the controllers whose uncalibrated input was run (open loop, hybrid)
+    ctls = [c for c in spec.controllers if CONTROLLERS[c].feedforward
+            and any(c in cal.get("uncalibrated", {}) for _, cal in cals)]
     names = list(dict.fromkeys(n for _, cal in cals for n in cal["params"]))
     how = ("scaled to the plant's open-loop response to the uncalibrated optimal input "
            "(method output_scale)" if cals[0][1].get("method") == "output_scale" else
