@@ -74,8 +74,8 @@ def test_linearization_matches_finite_differences_of_the_design_step(small):
     step = lambda s, v: np.array(f(s, v, np.zeros(2))[0]).ravel()  # noqa: E731
     rng = np.random.default_rng(3)
     scale = np.where(np.abs(traj.S).max(axis=1) > 0, np.abs(traj.S).max(axis=1), 1.0)
-    ratios = []
-    for k in (5, 17, 29):
+    close, ratios = [], []
+    for k in range(n):
         s = traj.S[:, k]
         v, w = rng.standard_normal(s.size) * scale, rng.standard_normal()
         linear = traj.A[k] @ v + traj.B[k][:, 0] * w
@@ -83,9 +83,14 @@ def test_linearization_matches_finite_differences_of_the_design_step(small):
         for eps in (1e-4, 1e-5):
             secant = (step(s + eps * v, u[k] + eps * w) - step(s - eps * v, u[k] - eps * w)) / (2 * eps)
             miss.append(np.max(np.abs(secant - linear) / (np.abs(traj.A[k]) @ np.abs(v) + 1e-300)))
-        assert miss[1] < 1e-4            # the difference quotients' own rounding, ~3e-5
+        close.append(miss[1])
         ratios.append(miss[0] / miss[1])
-    assert max(ratios) > 30              # second order where the step is curved
+    close = np.array(close)
+    # second order (to the quotients' rounding, ~3e-5) except at the step's few kinks
+    # (the HEM's active set, the coil iteration's branches), where the central
+    # difference is the mean of the two one-sided slopes
+    assert np.sum(close < 2e-4) >= 0.8 * n and np.max(close) < 0.05
+    assert np.max(ratios) > 50
     assert np.allclose(traj.S[:, 1:], act.simulate(u, s0=traj.S[:, 0], noise=np.zeros((2, n)),
                                                    keep_states=True).states[:, 1:])
 
