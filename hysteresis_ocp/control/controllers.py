@@ -12,6 +12,8 @@ module that calls :func:`register` (docs/extending.md).
 ``open_loop``   the optimal input u* alone
 ``hybrid``      u* plus the PI perturbation (33)-(34) about the nominal predicted measurement
 ``inverse_pi``  the design model's inverse compensator with a PI around it (``inverse_pi``)
+``hybrid_ltv``  u* plus an LTV LQG perturbation feedback designed along the optimal
+                trajectory (``hybrid_ltv``)
 ==============  =========================================================================
 """
 from __future__ import annotations
@@ -104,8 +106,9 @@ class Controller:
         from the output fed back about at t_k (``y_star``) and ahead of it (``y_next``,
         ``preview`` samples: y*_k+1..y*_k+P), the measurement, the feedforward and the controller's state;
         ``flag_k`` is 0, or 1 where the controller could not do what it computes (an
-        inversion at a bound): the run counts those samples. Default: ``pi.loop_sample``
-        with this controller's ``law``, never flagged."""
+        inversion at a bound): the run counts those samples. A controller with a
+        schedule (``schedule_size`` > 0) gets its column of the sample as ``schedule=``.
+        Default: ``pi.loop_sample`` with this controller's ``law``, never flagged."""
         u, e, state_next = loop_sample(y_star, y_meas, state, u_ff, gains, dt, self.law)
         return u, e, state_next, 0
 
