@@ -87,7 +87,7 @@ def test_linearization_matches_finite_differences_of_the_design_step(small):
         ratios.append(miss[0] / miss[1])
     close = np.array(close)
     # second order (to the quotients' rounding, ~3e-5) except at the step's few kinks
-    # (the HEM's active set, the coil iteration's branches), where the central
+    # (the HEM's active set, the field iteration's branches), where the central
     # difference is the mean of the two one-sided slopes
     assert np.sum(close < 2e-4) >= 0.8 * n and np.max(close) < 0.05
     assert np.max(ratios) > 50

@@ -477,6 +477,10 @@ class HybridLTV(Section):
     harmonics_up_to_Hz: float = bounded(0, 1e6, "highest harmonic modelled, Hz (below the "
                                         "loop's phase crossover; and below Nyquist)",
                                         low_open=True, default=2000.0)
+    disturbance_prior_V: float = bounded(0, 100.0, "rms of each disturbance state (the "
+                                         "random walk, each oscillator's) at the start, V: "
+                                         "how large a mismatch the filter expects before "
+                                         "it has seen any", default=1e-3)
     harmonic_step_V: float = bounded(0, 100.0, "rms step per sample of each harmonic "
                                      "oscillator's state, V (how fast it learns the "
                                      "periodic error)", default=3e-5)

@@ -4,8 +4,8 @@ designed along the optimal trajectory (the paper's hybrid (33)-(34) with the PI 
 Offline, before the run (``HybridLTV.schedule``): the design model is driven by u* from
 its state after the protocol (the nominal trajectory s*, whose measurement is the
 nominal about which the hybrid feeds back) and its sample step is linearized along it,
-A_k = df/ds, B_k = df/du at (s*_k, u*_k) (central differences): the hysteresis slope dM/dH enters A_k and B_k
-and varies along the cycle. The model is augmented with an input disturbance d (a
+A_k = df/ds, B_k = df/du at (s*_k, u*_k) (central differences): the hysteresis slope
+dM/dH enters A_k and B_k and varies along the cycle. The model is augmented with an input disturbance d (a
 random walk, plus ``harmonics`` oscillators at the reference's fundamental and its
 multiples: the internal model of a periodic mismatch). On it, a finite-horizon LQR
 (backward Riccati) gives K_k and a Kalman filter (forward) gives the measurement-update
@@ -19,7 +19,8 @@ On the rig, at sample k, with dy_k = y_meas,k - y*_k (the rig's measurement only
 
 the time update through the design model's own step f (to first order A_k dx + B_k du:
 the LTV model; the step itself keeps the estimate on the model's manifold of fractions).
-The schedule per sample is s*_k, K_k, M_k and A_d: 3 nx + nd (nd + 2) values.
+The schedule per sample is s*_k, K_k, M_k and A_d: 3 nx + nd (nd + 2) values (A_d is
+the same in every column: it depends on the reference, which the compiled loop does not).
 """
 from __future__ import annotations
 
@@ -58,7 +59,7 @@ class LTVDesign:
     @property
     def disturbance_row(self) -> np.ndarray:
         """C_d: the input disturbance (V) of the disturbance states (the random walk and
-        each oscillator's first component)."""
+        one component of each oscillator)."""
         c = np.zeros(self.nd)
         c[0::2] = 1.0
         return c
@@ -133,7 +134,10 @@ def design_gains(model: LTVDesign, traj: ltv.Trajectory, Ad: np.ndarray):
     idx = nx + 1 + np.flatnonzero(np.any(Ad[1:] != 0, axis=1))     # the oscillators in use
     W[:, idx, idx] = p.harmonic_step_V ** 2
     V = np.array([[p.measurement_noise_m ** 2]])
-    M, _ = ltv.kalman_gains(As, Cs, W, V, W[0])
+    P0 = W[0].copy()               # the start: the disturbance states' prior, once
+    used = np.concatenate([[nx], idx])
+    P0[used, used] = p.disturbance_prior_V ** 2
+    M, _ = ltv.kalman_gains(As, Cs, W, V, P0)
     M = M[:n, :, 0] * scale[None, :]
     return K, M
 

@@ -54,7 +54,7 @@ def linearize_along(act: Plant, u: np.ndarray, s0: np.ndarray, step: ca.Function
 
     Central differences of the step, each state moved by ``relative_step`` times its
     largest magnitude along the trajectory (1 for a state that stays at 0), the input by
-    ``relative_step`` V. Not the step's automatic derivative: the coil's field solve is an
+    ``relative_step`` V. Not the step's automatic derivative: the plant's field solve is an
     iteration with an early exit and bisection near kernel flips, and differentiating
     the iterations gives the derivative of the last iterate, which at a bisection step is
     not the solution's (off by up to the whole entry in the drive and M columns, the
