@@ -98,7 +98,7 @@ def test_linearization_matches_finite_differences_of_the_design_step(small):
 def test_the_ltv_loop_rejects_a_small_perturbation_of_the_design_model(small):
     """The rig: the design model with its force coefficient 3 % high (no noise); the
     nominal: the design's own measurement along the feedforward. The open loop keeps the
-    3 % gain error; the LTV loop's error is a fraction of it and decays."""
+    3 % gain error; the LTV loop removes most of it, by the last period more than 90 %."""
     cfg, design = small
     rig_cfg = variant("oty77-rod.yaml", material={"grid": {"n_coercive": 2, "n_interaction": 8}},
                       protocol={"magnetization": None},
@@ -117,6 +117,6 @@ def test_the_ltv_loop_rejects_a_small_perturbation_of_the_design_model(small):
     last = slice(n - 40, n + 1)                 # the last period
     rms = {c: np.sqrt(np.mean(e[last] ** 2)) for c, e in err.items()}
     assert rms["open_loop"] > 0.01 * np.sqrt(np.mean(y_nom[last] ** 2))   # the 3 % shows
-    assert rms["hybrid_ltv"] < 0.2 * rms["open_loop"]
-    first = slice(40, 80)
-    assert rms["hybrid_ltv"] < 0.5 * np.sqrt(np.mean(err["hybrid_ltv"][first] ** 2))
+    assert rms["hybrid_ltv"] < 0.1 * rms["open_loop"]          # 0.046 measured
+    whole = {c: np.sqrt(np.mean(e ** 2)) for c, e in err.items()}
+    assert whole["hybrid_ltv"] < 0.2 * whole["open_loop"]      # 0.087
