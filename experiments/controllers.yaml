@@ -1,14 +1,17 @@
-# PI, hybrid and inverse compensation + PI on Table 3's references and rig: the first of
-# issue 23's three settings (the online reference and the load disturbance need a
-# reference generator and a disturbance input the sweep does not have yet).
+# PI, hybrid, inverse compensation + PI and the LTV hybrid on Table 3's references and
+# rig: the first of issue 23's three settings (the online reference and the load
+# disturbance need a reference generator and a disturbance input the sweep does not have
+# yet).
 # Run:  hocp run experiments/controllers.yaml      (format: docs/experiments.md)
 name: controllers
 description: >
-  PI, open-loop optimal, hybrid and inverse compensator + PI on the mismatched virtual rig
-  (oty77-rig.yaml), as experiments/table3.yaml: the optimal input solved on the design
+  PI, open-loop optimal, hybrid, inverse compensator + PI and hybrid_ltv on the
+  mismatched virtual rig (oty77-rig.yaml), as experiments/table3.yaml: the optimal input solved on the design
   model oty77-rod.yaml for the measured displacement and calibrated per case; the
   inverse compensator runs the (uncalibrated) design model inside the controller, with
-  the gains of control.inverse_pi.
+  the gains of control.inverse_pi; hybrid_ltv adds to the optimal input an LQG
+  perturbation feedback designed along its trajectory on the (uncalibrated) design model
+  (control.hybrid_ltv).
 design: ../configs/oty77-rod.yaml
 plant: ../configs/oty77-rig.yaml
 design_overrides:
