@@ -16,8 +16,9 @@ displacement (uncalibrated, as experiments/table3_uncalibrated.yaml), then
   reference's peak to peak; the four add in squares to the total about the mean), the
   error over the run's second half, and the first six harmonics' RMS.
 
-Run:  python experiments/ltv_loop.py [--freqs 100 300 1000]   (prints Markdown tables;
-      about 1.5 minutes of CPU per frequency on the 2-core machine)
+Run:  python experiments/ltv_loop.py [--freqs 100 300 1000] [--no-frozen]
+          [--ltv harmonics=40 harmonics_up_to_Hz=4000]   (control.hybrid_ltv settings)
+      (prints Markdown tables; about 1.5 minutes of CPU per frequency on the 2-core machine)
 """
 from __future__ import annotations
 
@@ -77,11 +78,25 @@ def frozen_loops(design_plant, problem, sol, f0, gains, points=8):
     return rows
 
 
+def frozen_table(design_plant, problem, sol, f0, gains):
+    print(f"\n### {f0:g} Hz: frozen-time loop along the optimal trajectory (design model)\n")
+    print("| sample | \\|P\\| at f0 (um/V) | phase (deg) | \\|P\\| at 1 kHz (um/V) | phase (deg) "
+          "| PI loop: gain margin | phase margin (deg) | phase crossover (Hz) | Ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for k, p0, a0, p1, a1, gm, pm, fpc, ms in frozen_loops(design_plant, problem, sol, f0, gains):
+        print(f"| {k} | {1e6 * p0:.3g} | {a0:.1f} | {1e6 * p1:.3g} | {a1:.1f} | {gm:.3g} "
+              f"| {pm:.1f} | {fpc:.4g} | {ms:.3g} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--freqs", type=float, nargs="+", default=[100, 300, 1000])
+    ap.add_argument("--ltv", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="control.hybrid_ltv settings, e.g. harmonics=40 harmonics_up_to_Hz=4000")
+    ap.add_argument("--no-frozen", action="store_true", help="skip the frozen-time tables")
     args = ap.parse_args(argv)
-    design = override_config(load_config("oty77-rod.yaml"), ["ocp.output=measurement"])
+    design = override_config(load_config("oty77-rod.yaml"), ["ocp.output=measurement"]
+                             + [f"control.hybrid_ltv.{kv}" for kv in args.ltv])
     rig = load_config("oty77-rig.yaml")
     dp, loop = build_plant(design), ClosedLoop(build_plant(rig))
     L = design.geometry.length_m
@@ -94,14 +109,8 @@ def main(argv=None):
         ref = np.concatenate([np.zeros(lead), problem.reference])
         pp = np.ptp(problem.reference)
         gains = PIGains.from_ppm(K_P_HYBRID, 30.0, L)
-        print(f"\n### {f0:g} Hz: frozen-time loop along the optimal trajectory (design model)\n")
-        print("| sample | \\|P\\| at f0 (um/V) | phase (deg) | \\|P\\| at 1 kHz (um/V) | phase (deg) "
-              "| PI loop: gain margin | phase margin (deg) | phase crossover (Hz) | Ms |")
-        print("|---|---|---|---|---|---|---|---|---|")
-        for row in frozen_loops(dp, problem, sol, f0, gains):
-            k, p0, a0, p1, a1, gm, pm, fpc, ms = row
-            print(f"| {k} | {1e6 * p0:.3g} | {a0:.1f} | {1e6 * p1:.3g} | {a1:.1f} | {gm:.3g} "
-                  f"| {pm:.1f} | {fpc:.4g} | {ms:.3g} |")
+        if not args.no_frozen:
+            frozen_table(dp, problem, sol, f0, gains)
         noise = sensor_noise(rig.rig.noise, sol.u.size, np.random.default_rng([rig.rig.noise.seed, int(f0)]))
         runs = [("open loop", "open_loop", None)]
         runs += [(f"hybrid, K_P {K_P_HYBRID * c:.3g} V/ppm", "hybrid", gains.scaled(c)) for c in FACTORS]
