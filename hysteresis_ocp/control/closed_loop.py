@@ -64,6 +64,8 @@ class ClosedLoopResult:
     # the disturbance inputs the run was given (``ClosedLoop.run(disturbance=)``), by
     # name in ``signals``; empty: none given
     disturbances: tuple = ()
+    # a time-varying law's schedule the run fed it (``Controller.schedule``), or None
+    schedule: np.ndarray | None = field(default=None, repr=False)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -123,7 +125,8 @@ class ClosedLoop:
         the remnant the rig subtracts from its raw measurement (m); d: the plant's
         disturbance inputs over the sample (``Plant.disturbances``; the controller never
         sees them); out = [u_k, e_k, flag_k (``Controller.command``), plant outputs at
-        t_k+1 (raw, as ``Plant.outputs``)]."""
+        t_k+1 (raw, as ``Plant.outputs``)]; with a controller's schedule
+        (``law.schedule_size``) a last input ``schedule``, its column of the sample."""
         ns = self.act.layout.size
         law = law or find_controller("pi")
         nc = law.state_size(model)
@@ -133,15 +136,21 @@ class ClosedLoop:
         y_off, noise = ca.MX.sym("y_off"), ca.MX.sym("noise", 2)
         d = ca.MX.sym("d", len(self.act.disturbances))
         s, state, y_meas = w[:ns], w[ns:ns + nc], w[ns + nc]
+        inputs = [w, r, r_next, u_ff, gains, y_off, noise, d]
+        names = ["w", "r", "r_next", "u_ff", "gains", "y_off", "noise", "d"]
+        extra = {}
+        if law.schedule_size(model):
+            extra["schedule"] = ca.MX.sym("schedule", law.schedule_size(model))
+            inputs.append(extra["schedule"])
+            names.append("schedule")
         u, e, state_next, flag = law.command(r, r_next, y_meas, u_ff, state,
-                                             PIGains(gains[0], gains[1]), self.dt, model)
+                                             PIGains(gains[0], gains[1]), self.dt, model,
+                                             **extra)
         s_next, out = self.act.step_function(s, u, noise, d)
         y_meas_next = out[self.act.outputs.index("y_meas")] - y_off
-        return ca.Function("loop_step", [w, r, r_next, u_ff, gains, y_off, noise, d],
+        return ca.Function("loop_step", inputs,
                            [ca.vertcat(s_next, state_next, y_meas_next),
-                            ca.vertcat(u, e, flag, out)],
-                           ["w", "r", "r_next", "u_ff", "gains", "y_off", "noise", "d"],
-                           ["w_next", "out"])
+                            ca.vertcat(u, e, flag, out)], names, ["w_next", "out"])
 
     def runner(self, law: Controller | None = None, model=None, model_key: str = "") -> Accumulator:
         """The loop step with ``law`` (and its design ``model``, keyed by ``model_key``)
@@ -219,11 +228,12 @@ class ClosedLoop:
         w0 = np.concatenate([prep.state, law.initial_state(model),
                              [y_meas0 - prep.y_meas_remnant]])
         tile = lambda v: np.tile(np.reshape(v, (-1, 1)), (1, n))  # noqa: E731
+        schedule = ([law.schedule(model, uff, target, r)] if law.schedule_size(model) else [])
         W, Y = self.runner(law, model, model_key).run(
             w0, target[:-1].reshape(1, -1), preview_window(target, law.preview(model), online),
             uff.reshape(1, -1),
             tile([gains.K_P_V_per_m, gains.K_I_V_per_m_s]), tile(prep.y_meas_remnant), noise,
-            dist)
+            dist, *schedule)
         first = self.act.outputs_at(prep.state)
         first["y_meas"] = y_meas0
         sig = {k: np.concatenate([[first[k]], Y[3 + j]]) for j, k in enumerate(self.act.outputs)}
@@ -240,7 +250,8 @@ class ClosedLoop:
         return ClosedLoopResult(controller, gains, self.dt * np.arange(n + 1), sig,
                                 np.array(W[:self.act.layout.size, -1]).ravel(),
                                 self.act.units, self.act.drive_output,
-                                self.act.disturbances if disturbance is not None else ())
+                                self.act.disturbances if disturbance is not None else (),
+                                schedule[0] if schedule else None)
 
     def model_for(self, law: Controller, design: Plant | None):
         """(what ``law`` runs of the design model, ``law.model_of(design)``; the key its

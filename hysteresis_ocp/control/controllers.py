@@ -13,6 +13,8 @@ module that calls :func:`register` (docs/extending.md).
 ``hybrid``      u* plus the PI perturbation (33)-(34) about the nominal predicted measurement
 ``inverse_pi``  the design model's inverse compensator with a PI around it (``inverse_pi``)
 ``mpc``         receding-horizon control on the design model with an observer (``mpc``)
+``hybrid_ltv``  u* plus an LTV LQG perturbation feedback designed along the optimal
+                trajectory (``hybrid_ltv``)
 ==============  =========================================================================
 """
 from __future__ import annotations
@@ -95,13 +97,25 @@ class Controller:
         """The controller's state at the start of the drive."""
         return np.zeros(self.state_size(model))
 
+    def schedule_size(self, model) -> int:
+        """How many values per sample ``command`` reads of a schedule computed before the
+        run (``schedule``; 0: none, ``command`` is called without one)."""
+        return 0
+
+    def schedule(self, model, u_ff, y_nominal, reference) -> np.ndarray:
+        """(schedule_size, n) values fed to ``command`` at samples 0..n-1 (``schedule=``, a
+        column per sample): what a time-varying law designs offline from the feedforward
+        u*_0..u*_n-1, the output fed back about y*_0..y*_n and the reference r_0..r_n."""
+        return np.zeros((0, np.size(u_ff)))
+
     def command(self, y_star, y_next, y_meas, u_ff, state, gains: PIGains, dt: float, model):
         """One sample of the loop: (u_k, e_k, state_k+1, flag_k) as CasADi expressions,
         from the output fed back about at t_k (``y_star``) and ahead of it (``y_next``,
         ``preview`` samples: y*_k+1..y*_k+P), the measurement, the feedforward and the controller's state;
         ``flag_k`` is 0, or 1 where the controller could not do what it computes (an
-        inversion at a bound): the run counts those samples. Default: ``pi.loop_sample``
-        with this controller's ``law``, never flagged."""
+        inversion at a bound): the run counts those samples. A controller with a
+        schedule (``schedule_size`` > 0) gets its column of the sample as ``schedule=``.
+        Default: ``pi.loop_sample`` with this controller's ``law``, never flagged."""
         u, e, state_next = loop_sample(y_star, y_meas, state, u_ff, gains, dt, self.law)
         return u, e, state_next, 0
 

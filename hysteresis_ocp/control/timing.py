@@ -72,12 +72,18 @@ def command_function(law: Controller, model, dt: float) -> ca.Function:
     y_star, y_next = ca.MX.sym("y_star"), ca.MX.sym("y_next", P)
     y_meas, u_ff = ca.MX.sym("y_meas"), ca.MX.sym("u_ff")
     state, gains = ca.MX.sym("state", nc), ca.MX.sym("gains", 2)
+    inputs = [y_star, y_next, y_meas, u_ff, state, gains]
+    names = ["y_star", "y_next", "y_meas", "u_ff", "state", "gains"]
+    extra = {}
+    if law.schedule_size(model):         # a time-varying law's column of the sample
+        extra["schedule"] = ca.MX.sym("schedule", law.schedule_size(model))
+        inputs.append(extra["schedule"])
+        names.append("schedule")
     u, e, state_next, flag = law.command(y_star, y_next, y_meas, u_ff, state,
-                                         PIGains(gains[0], gains[1]), dt, model)
-    return ca.Function("controller_command", [y_star, y_next, y_meas, u_ff, state, gains],
+                                         PIGains(gains[0], gains[1]), dt, model, **extra)
+    return ca.Function("controller_command", inputs,
                        [u, e, state_next, flag if isinstance(flag, ca.MX) else ca.MX(flag)],
-                       ["y_star", "y_next", "y_meas", "u_ff", "state", "gains"],
-                       ["u", "e", "state_next", "flag"])
+                       names, ["u", "e", "state_next", "flag"])
 
 
 def time_command(law: Controller, model, result: ClosedLoopResult, dt: float,
@@ -94,6 +100,10 @@ def time_command(law: Controller, model, result: ClosedLoopResult, dt: float,
         target[:-1].reshape(-1, 1), preview_window(target, law.preview(model), online).T,
         np.asarray(result["y_meas"], float)[:-1].reshape(-1, 1),
         np.asarray(result["u_ff"], float)[:-1].reshape(-1, 1))]
+    if law.schedule_size(model):
+        if result.schedule is None:
+            raise ValueError(f"time_command: controller {law.name}'s run kept no schedule")
+        args.append(np.ascontiguousarray(result.schedule.T))
     gains = np.array([result.gains.K_P_V_per_m, result.gains.K_I_V_per_m_s], float)
     outs = [np.empty(f.numel_out(j)) for j in range(4)]
     buf, evaluate = f.buffer()
@@ -106,8 +116,8 @@ def time_command(law: Controller, model, result: ClosedLoopResult, dt: float,
         state = np.array(law.initial_state(model), float)
         buf.set_arg(4, memoryview(state))
         for k in range(n):
-            for j in range(4):
-                buf.set_arg(j, memoryview(args[j][k]))
+            for j, a in zip((0, 1, 2, 3, 6), args):
+                buf.set_arg(j, memoryview(a[k]))
             t0 = time.thread_time_ns()
             evaluate()
             per_call[rep, k] = time.thread_time_ns() - t0
