@@ -335,15 +335,16 @@ def run_track(args) -> int:
     folder = io.ResultFolder(args.out or f"results/track-{controller}-{args.freq:g}Hz", args.force)
 
     loop = ClosedLoop(build_plant(plant))
-    res = loop.run(r, u_ff, gains, controller, y_nominal=y_nominal,
-                   design=build_plant(design) if law.needs_model else None)
+    inside = build_plant(design) if law.needs_model else None
+    res = loop.run(r, u_ff, gains, controller, y_nominal=y_nominal, design=inside)
+    model = loop.model_for(law, inside)[0] if law.needs_model else None
     s = res.signals
     lead = int(np.sum(t < -1e-12)) if args.feedforward is not None else 0
     summary = {"plant": plant.name, "design_config": design.name, "controller": controller,
                "frequency_Hz": args.freq, "amplitude_m": amp_um * 1e-6,
                "samples": int(r.size - 1), "lead_in_samples": lead,
                "feedback_about": law.feedback_about(y_nominal is not None),
-               "gains": law.describe_gains(res.gains, design.geometry.length_m),
+               "gains": law.describe_gains(res.gains, design.geometry.length_m, model),
                "controller_flagged_samples": res.flagged_samples,
                "percent_rms_error_measured": res.percent_rms_error(True, start=lead),
                "percent_rms_error_true": res.percent_rms_error(False, start=lead),

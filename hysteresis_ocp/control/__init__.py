@@ -10,7 +10,8 @@ from .closed_loop import ClosedLoop, ClosedLoopResult
 from .controllers import CONTROLLERS, Controller, controller, register
 from .inverse_pi import InversePI        # registers inverse_pi
 from .mpc import MPC                     # registers mpc
+from .hybrid_mpc import HybridMPC        # registers hybrid_mpc
 from .pi import PIGains
 
-__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "Controller", "InversePI", "MPC", "PIGains",
+__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "Controller", "HybridMPC", "InversePI", "MPC", "PIGains",
            "controller", "register"]

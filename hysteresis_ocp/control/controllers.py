@@ -13,6 +13,7 @@ module that calls :func:`register` (docs/extending.md).
 ``hybrid``      u* plus the PI perturbation (33)-(34) about the nominal predicted measurement
 ``inverse_pi``  the design model's inverse compensator with a PI around it (``inverse_pi``)
 ``mpc``         receding-horizon control on the design model with an observer (``mpc``)
+``hybrid_mpc``  u* plus receding-horizon control of the deviation from the nominal (``hybrid_mpc``)
 ==============  =========================================================================
 """
 from __future__ import annotations
@@ -105,8 +106,10 @@ class Controller:
         u, e, state_next = loop_sample(y_star, y_meas, state, u_ff, gains, dt, self.law)
         return u, e, state_next, 0
 
-    def describe_gains(self, gains: PIGains, length_m: float) -> dict:
-        """The gains for summaries and records, with their units."""
+    def describe_gains(self, gains: PIGains, length_m: float, model=None) -> dict:
+        """The gains for summaries and records, with their units; ``model``: what the
+        controller runs of the design model (``model_of``), for one whose settings are
+        there."""
         return gains.as_dict(length_m)
 
     def law(self, e, state, gains: PIGains, dt: float):

@@ -72,7 +72,7 @@ class InversePI(Controller):
         p = cfg.control.inverse_pi
         return PIGains(p.K_P, p.K_I_per_s)
 
-    def describe_gains(self, gains: PIGains, length_m: float) -> dict:
+    def describe_gains(self, gains: PIGains, length_m: float, model=None) -> dict:
         return {"K_P_m_per_m": gains.K_P_V_per_m, "K_I_per_s": gains.K_I_V_per_m_s}
 
 

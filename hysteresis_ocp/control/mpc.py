@@ -73,6 +73,11 @@ class MPCModel:
     hessian: np.ndarray = field(repr=False)
     u_bound: float
     innovation_variance: float = 0.0
+    # the one-sample Jacobians G and Phi are built from (x_k+1 = A x_k + B u_k at the
+    # operating point, y = C x): the perturbation controller (``hybrid_mpc``) runs them
+    A: np.ndarray = field(default=None, repr=False)
+    B: np.ndarray = field(default=None, repr=False)
+    C: np.ndarray = field(default=None, repr=False)
 
     @property
     def n(self) -> int:
@@ -159,7 +164,8 @@ def build_model(design: Plant, settings) -> MPCModel:
     G, Phi = sensitivities(A, B, C, settings.horizon_samples)
     return MPCModel(settings, act, measure, np.array(prep.state, float),
                     float(prep.y_meas_remnant), K, G, Phi,
-                    qp_hessian(G, settings.weights, act.dt), float(act.cfg.rig.dac.range_V), S)
+                    qp_hessian(G, settings.weights, act.dt), float(act.cfg.rig.dac.range_V), S,
+                    np.asarray(A, float), np.ravel(np.asarray(B, float)), np.ravel(C))
 
 
 def advance(model: MPCModel, x, plan, n: int):
@@ -178,12 +184,17 @@ def correct(model: MPCModel, x, d, y_meas, scale=None):
     h = model.measure(x) - model.y_remnant
     s, var = (1.0, 0.0) if scale is None else (scale[0], scale[1])
     nu = y_meas - s * h - d[0]
-    x, d = x + ca.DM(model.gain[:model.n]) * nu, d + ca.DM(model.gain[model.n:]) * nu
+    x, d = inject(model, x, d, nu)
     if scale is None:
         return x, d
     var = var + model.settings.observer.output_scale_step_rms ** 2
     k = var * h / (h * h * var + model.innovation_variance)
     return x, d, ca.vertcat(s + k * nu, (1 - k * h) * var)
+
+
+def inject(model: MPCModel, x, d, nu):
+    """The output-error injection of an innovation nu (m): [x; d] += K nu."""
+    return x + ca.DM(model.gain[:model.n]) * nu, d + ca.DM(model.gain[model.n:]) * nu
 
 
 def predict(model: MPCModel, x, d, u):
@@ -256,14 +267,17 @@ def window_function(model: MPCModel) -> ca.Function:
     return ca.Function.conditional("mpc_window", cases, cases[-1])
 
 
-def feedback_function(model: MPCModel) -> ca.Function:
-    """mpc_feedback(x, d, plan, x_b, u_b, y_b, r, u_prev, s) -> (plan, flag): the QP step
-    on the plan at the corrected estimate (x, d), the predicted measurements linearized
-    about the base (x_b, u_b, y_b) by Phi and G and scaled by the output scale s. flag:
-    the first command at the DAC bound."""
+def feedback_function(model: MPCModel, nominal: bool = False) -> ca.Function:
+    """mpc_feedback(x, d, plan, x_b, u_b, y_b, r, u_prev, s[, u_nom]) -> (plan, flag): the
+    QP step on the plan at the corrected estimate (x, d), the predicted measurements
+    linearized about the base (x_b, u_b, y_b) by Phi and G and scaled by the output scale
+    s. flag: the first command at the DAC bound. ``nominal``: the plan is a deviation
+    from a nominal input u_nom (held over the horizon for the DAC bounds: u_nom + plan
+    within the range), which then is a further input."""
     n, N, w = model.n, model.N, model.settings.weights
     x, x_b = ca.MX.sym("x", n), ca.MX.sym("x_b", n)
     d, u_prev, s = ca.MX.sym("d", model.p), ca.MX.sym("u_prev"), ca.MX.sym("s")
+    u_nom = ca.MX.sym("u_nom")
     plan, u_b, y_b, r = (ca.MX.sym(k, N) for k in ("plan", "u_b", "y_b", "r"))
     G = ca.DM(model.G)
     # the disturbance over the horizon: held (order 1) or extrapolated along its slope
@@ -275,15 +289,29 @@ def feedback_function(model: MPCModel) -> ca.Function:
     g = 2 * model.plant.dt * (
         w.Q_per_m2_s * s * ca.mtimes(G.T, y_pred - r) + w.R_per_V2_s * plan
         + w.Rd_per_V2_s * ca.mtimes(ca.DM(D.T), ca.mtimes(ca.DM(D), plan) - first))
-    ub = model.u_bound
+    lo, hi = -model.u_bound - u_nom, model.u_bound - u_nom
     tracking = 2 * model.plant.dt * w.Q_per_m2_s * model.G.T @ model.G
     H = ca.DM(model.hessian - tracking) + s ** 2 * ca.DM(tracking)
-    delta = qp_solver(model)(h=H, g=g, lbx=-ub - plan, ubx=ub - plan)["x"]
-    new = ca.fmin(ca.fmax(plan + delta, -ub), ub)     # the solver's tolerance, not a change
-    return ca.Function("mpc_feedback", [x, d, plan, x_b, u_b, y_b, r, u_prev, s],
-                       [new, ca.fabs(new[0]) >= ub * (1 - 1e-9)],
-                       ["x", "d", "plan", "x_b", "u_b", "y_b", "r", "u_prev", "s"],
+    delta = qp_solver(model)(h=H, g=g, lbx=lo - plan, ubx=hi - plan)["x"]
+    new = ca.fmin(ca.fmax(plan + delta, lo), hi)     # the solver's tolerance, not a change
+    flag = ca.fabs(u_nom + new[0]) >= model.u_bound * (1 - 1e-9)
+    names = ["x", "d", "plan", "x_b", "u_b", "y_b", "r", "u_prev", "s", "u_nom"]
+    args = [x, d, plan, x_b, u_b, y_b, r, u_prev, s, u_nom]
+    step = ca.Function("mpc_feedback", args, [new, flag], names, ["plan_next", "flag"])
+    if nominal:
+        return step
+    return ca.Function("mpc_feedback", args[:-1], step(*args[:-1], 0.0), names[:-1],
                        ["plan_next", "flag"])
+
+
+def describe(model: MPCModel, update_interval: int) -> dict:
+    """The settings a run of ``model`` ran with, with units (summaries and records)."""
+    st, dt = model.settings, model.plant.dt
+    return {"horizon_samples": st.horizon_samples, "horizon_s": st.horizon_samples * dt,
+            "update_interval_samples": update_interval,
+            "update_rate_Hz": 1.0 / (update_interval * dt), "solver": st.solver,
+            "substeps": st.substeps, **st.weights.model_dump(),
+            **{f"observer_{k}": v for k, v in st.observer.model_dump().items()}}
 
 
 class MPC(Controller):
@@ -354,8 +382,10 @@ class MPC(Controller):
         is unused)."""
         return PIGains(0.0, 0.0)
 
-    def describe_gains(self, gains: PIGains, length_m: float) -> dict:
-        return {}
+    def describe_gains(self, gains: PIGains, length_m: float, model=None) -> dict:
+        """``control.mpc``'s settings as run (horizon, update interval, weights,
+        observer; units in the keys); {} without the model."""
+        return {} if model is None else describe(model, model.M)
 
 
 MPC_CONTROLLER = register(MPC("mpc", "receding-horizon (MPC)", feedforward=False, feedback=True))

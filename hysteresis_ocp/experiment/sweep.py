@@ -865,6 +865,7 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
             res = loop.run(ref, gains=law.config_gains(design), controller=ctl, noise=noise,
                            **conditions, **ff)
             io.write_table(out, ctl, res.columns(lead))
+            model = loop.model_for(law, ff["design"])[0] if law.needs_model else None
             record["runs"][ctl] = {
                 "status": "done",
                 "percent_rms_error": res.percent_rms_error(spec.error_on == "measurement", lead),
@@ -873,9 +874,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 f"max_abs_{loop.act.column(loop.act.drive_output)}":
                     float(np.max(np.abs(res[loop.act.drive_output]))),
                 "max_abs_u_V": float(np.nanmax(np.abs(res["u"]))),
-                "gains": law.describe_gains(res.gains, design.geometry.length_m),
+                "gains": law.describe_gains(res.gains, design.geometry.length_m, model),
                 "controller_flagged_samples": res.flagged_samples}
-            model = loop.model_for(law, ff["design"])[0] if law.needs_model else None
             if unit.get("setting") is not None:
                 # what the controller knew of the reference: a replayed input was solved
                 # for all of it in advance, whether or not the loop reveals it online; a
