@@ -1,4 +1,5 @@
-# PI, open-loop optimal, hybrid and inverse compensation + PI on the mismatched rig in
+# PI, open-loop optimal, hybrid, inverse compensation + PI, MPC and the optimal input with
+# an MPC perturbation loop (hybrid_mpc) on the mismatched rig in
 # issue 23's three settings: Table 3's references (the file's own cases), a band-limited
 # random reference revealed online (setting online_random) and a load at the tip that no
 # model knows (settings load_step, load_sine), each with its tables and figures, and the
@@ -12,13 +13,15 @@ description: >
   model oty77-rod.yaml for the measured displacement and calibrated per case; the
   inverse compensator runs the (uncalibrated) design model inside the controller, with
   the gains of control.inverse_pi; MPC runs it (uncalibrated) as its observer and
-  prediction model, with the settings of control.mpc.
+  prediction model, with the settings of control.mpc; the MPC perturbation loop plays the
+  hybrid's calibrated optimal input and corrects the deviation from its nominal
+  measurement by control.mpc's QP and observer on the design model linearized.
 design: ../configs/oty77-rod.yaml
 plant: ../configs/oty77-rig.yaml
 design_overrides:
   ocp: {output: measurement}
   control: {pi: {K_P_V_per_ppm: 0.0108, integral_time_s: 30.0}}   # as table3.yaml
-controllers: [pi, open_loop, hybrid, inverse_pi, mpc]
+controllers: [pi, open_loop, hybrid, inverse_pi, mpc, hybrid_mpc]
 calibration: {method: output_scale}
 reference: {amplitude_m: 30.0e-6, periods: 4.25}
 cases:

@@ -901,11 +901,17 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 cal["uncalibrated"]["open_loop"] = loop.run(
                     ref, nominal.u, controller="open_loop", noise=noise,
                     **conditions).percent_rms_error(spec.error_on == "measurement", lead)
-            if "hybrid" in spec.controllers:
-                res = loop.run(ref, nominal.u, gains=find_controller("hybrid").config_gains(design),
-                               controller="hybrid", noise=noise,
-                               y_nominal=solved["calibration"]["nominal_y_meas"], **conditions)
-                cal["uncalibrated"]["hybrid"] = res.percent_rms_error(
+            for ctl in spec.controllers:     # the hybrid and every other perturbation loop
+                law = find_controller(ctl)
+                if not law.perturbation:
+                    continue
+                inside = ({"design": _cached("design" + _config_key(design),
+                                             lambda: build_plant(design))}
+                          if law.needs_model else {})
+                res = loop.run(ref, nominal.u, gains=law.config_gains(design), controller=ctl,
+                               noise=noise, y_nominal=solved["calibration"]["nominal_y_meas"],
+                               **conditions, **inside)
+                cal["uncalibrated"][ctl] = res.percent_rms_error(
                     spec.error_on == "measurement", lead)
         failed = [c for c, v in record["runs"].items() if v["status"] != "done"]
         record["status"] = "failed" if failed else "done"
