@@ -91,3 +91,26 @@ def test_describe_gains_names_the_settings(linear):
     assert np.isclose(described["horizon_s"], N * model.plant.dt)
     assert described["Q_per_m2_s"] == model.settings.weights.Q_per_m2_s
     assert controller("mpc").describe_gains(None, 0.1, model)["update_interval_samples"] == model.M
+
+
+def test_the_sensitivity_script_is_the_controllers_loop(linear):
+    """experiments/mpc_sensitivity.py's linear loop (the unconstrained QP's law in closed
+    form) against the controller itself on the linearized plant, y = C x + w for a random
+    output disturbance w: the same measurements to 1e-10."""
+    import importlib.util
+    path = Path(__file__).parent.parent / "experiments" / "mpc_sensitivity.py"
+    spec = importlib.util.spec_from_file_location("mpc_sensitivity", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    _, _, m = linear
+    Acl, Bw, Ccl, Dw = script.loop_matrices(m)
+    f = command_function(m)
+    w = 1e-7 * np.random.default_rng(0).standard_normal(40)
+    z, x, state = np.zeros(Acl.shape[0]), np.zeros(m.n), LAW.initial_state(m)
+    for k in range(w.size):
+        y = m.C @ x + w[k]
+        assert abs(Ccl @ z + Dw * w[k] - y) <= 1e-10 * np.max(np.abs(w))
+        u, state, _ = f(0.0, y, 0.0, state)
+        state = np.array(state).ravel()
+        z, x = Acl @ z + Bw * w[k], m.A @ x + m.B * float(u)
+    assert np.max(np.abs(x)) > 0                                   # it did act
