@@ -8,12 +8,18 @@ correction by y_k and prediction, du_k the first input of the unconstrained QP. 
 the gain from w to y: below 1 the loop removes that part of an error, above 1 it
 amplifies it (docs/control.md). The settings are the design config's ``control.mpc``.
 
-Run:  python experiments/mpc_sensitivity.py [--set control.mpc.KEY=V ...]
-      (prints a Markdown table)
+With ``--max-sensitivity MS`` it also gives the input-change weight Rd for which the
+loop's peak sensitivity over the PI design's grid (1500 log-spaced points from 1 Hz to
+Nyquist) is MS: the rule of the hybrid's perturbation PI (docs/control.md, "The
+perturbation loop's gains"), by bisection on log Rd (the peak falls as Rd rises).
+
+Run:  python experiments/mpc_sensitivity.py [--set control.mpc.KEY=V ...] [--max-sensitivity MS]
+      (prints a Markdown table; a few seconds per weight)
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +27,7 @@ import numpy as np
 from hysteresis_ocp.config import load_config
 from hysteresis_ocp.config.loader import override_config
 from hysteresis_ocp.control import controller
-from hysteresis_ocp.control.mpc import first_difference
+from hysteresis_ocp.control.mpc import first_difference, qp_hessian
 from hysteresis_ocp.plant import build_plant
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -54,31 +60,64 @@ def loop_matrices(m):
     return rows[:, :size], rows[:, size], np.concatenate([C, np.zeros(n + 2)]), 1.0
 
 
+def with_rd(m, rd: float):
+    """The model ``m`` with the input-change weight Rd (1/(V^2 s)) instead of its own."""
+    st = m.settings
+    st = st.model_copy(update={"weights": st.weights.model_copy(update={"Rd_per_V2_s": rd})})
+    return dataclasses.replace(m, settings=st, hessian=qp_hessian(m.G, st.weights, m.plant.dt))
+
+
 def sensitivity(m, frequencies_Hz) -> np.ndarray:
+    """|S| of the loop at the frequencies (Hz), by the loop's eigenvectors."""
     Acl, Bw, Ccl, Dw = loop_matrices(m)
     # (the kernels that cannot switch at the operating point are identity rows of A:
     # eigenvalues at 1, neither driven nor seen; a mode beyond the unit circle is not)
     radius = np.max(np.abs(np.linalg.eigvals(Acl)))
     if radius > 1 + 1e-9:
         raise SystemExit(f"the loop is unstable (spectral radius {radius:.6f})")
-    out = []
-    for f in frequencies_Hz:
-        z = np.exp(2j * np.pi * f * m.plant.dt)
-        out.append(abs(Ccl @ np.linalg.solve(z * np.eye(Acl.shape[0]) - Acl, Bw) + Dw))
-    return np.array(out)
+    lam, V = np.linalg.eig(Acl)
+    left, right = Ccl @ V, np.linalg.solve(V, Bw)
+    z = np.exp(2j * np.pi * np.asarray(frequencies_Hz, float) * m.plant.dt)
+    return np.abs(((left * right)[None, :] / (z[:, None] - lam[None, :])).sum(axis=1) + Dw)
+
+
+def peak(m) -> tuple[float, float]:
+    """(max |S|, where, Hz) over the PI design's grid."""
+    grid = np.logspace(0, np.log10(0.5 / m.plant.dt), 1500)
+    s = sensitivity(m, grid)
+    return float(s.max()), float(grid[np.argmax(s)])
+
+
+def rd_for_peak(m, target: float, low: float = 1e-6, high: float = 1e3) -> float:
+    """The Rd (1/(V^2 s)) whose loop peaks at ``target``, by bisection on log Rd."""
+    if peak(with_rd(m, high))[0] > target or peak(with_rd(m, low))[0] < target:
+        raise SystemExit(f"no Rd in [{low:g}, {high:g}] gives a peak of {target:g}")
+    for _ in range(40):
+        mid = np.sqrt(low * high)
+        low, high = (mid, high) if peak(with_rd(m, mid))[0] > target else (low, mid)
+        if high / low < 1.01:
+            break
+    return float(np.sqrt(low * high))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", nargs="*", default=[])
+    ap.add_argument("--max-sensitivity", type=float, default=None, metavar="MS")
     args = ap.parse_args()
     cfg = load_config(CONFIGS / "oty77-rod.yaml")
     cfg = override_config(cfg, args.set) if args.set else cfg
     m = controller("hybrid_mpc").model_of(build_plant(cfg))
-    s = sensitivity(m, FREQUENCIES_HZ)
-    print("| |" + "".join(f" {f:g} Hz |" for f in FREQUENCIES_HZ))
-    print("|---|" + "---|" * len(FREQUENCIES_HZ))
-    print("| \\|S\\| |" + "".join(f" {v:.3g} |" for v in s))
+    models = {f"Rd {m.settings.weights.Rd_per_V2_s:.3g}": m}
+    if args.max_sensitivity is not None:
+        rd = rd_for_peak(m, args.max_sensitivity)
+        models[f"Rd {rd:.3g} (Ms {args.max_sensitivity:g})"] = with_rd(m, rd)
+    print("| 1/(V^2 s) | Ms (at) |" + "".join(f" {f:g} Hz |" for f in FREQUENCIES_HZ))
+    print("|---|---|" + "---|" * len(FREQUENCIES_HZ))
+    for name, model in models.items():
+        ms, at = peak(model)
+        print(f"| {name} | {ms:.3g} ({at:.0f} Hz) |"
+              + "".join(f" {v:.3g} |" for v in sensitivity(model, FREQUENCIES_HZ)))
 
 
 if __name__ == "__main__":

@@ -114,3 +114,18 @@ def test_the_sensitivity_script_is_the_controllers_loop(linear):
         state = np.array(state).ravel()
         z, x = Acl @ z + Bw * w[k], m.A @ x + m.B * float(u)
     assert np.max(np.abs(x)) > 0                                   # it did act
+
+
+def test_control_hybrid_mpc_overrides_control_mpc():
+    """hybrid_mpc runs with control.hybrid_mpc where set (its weights in the QP's
+    Hessian), control.mpc's otherwise; mpc keeps control.mpc's."""
+    from hysteresis_ocp.config.loader import validate_config
+    data = linear_config().model_dump()
+    own = {**data["control"]["mpc"], "weights": {"Q_per_m2_s": 1e12, "R_per_V2_s": 0.0,
+                                                  "Rd_per_V2_s": 426.0}}
+    cfg = validate_config({**data, "control": {**data["control"], "hybrid_mpc": own}})
+    design = build_plant(cfg)
+    m, m_mpc = LAW.model_of(design), controller("mpc").model_of(design)
+    assert m.settings.weights.Rd_per_V2_s == 426.0 and m_mpc.settings.weights.Rd_per_V2_s == 2e-3
+    D = np.eye(N) - np.eye(N, k=-1)
+    assert np.allclose(m.hessian - m_mpc.hessian, 2 * design.dt * (426.0 - 2e-3) * D.T @ D)

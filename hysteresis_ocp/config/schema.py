@@ -523,6 +523,10 @@ class Control(Section):
         "that add feedback to an optimal feedforward (hybrid); default: control.pi's")
     inverse_pi: InversePI = InversePI()
     mpc: MPC = MPC()
+    hybrid_mpc: Optional[MPC] = Field(
+        None, description="settings of the MPC perturbation loop (controller hybrid_mpc: "
+        "horizon, weights, observer, solver; its update interval and output scale are "
+        "not used); default: control.mpc's")
 
 
 class PlantConfig(Section):

@@ -21,9 +21,9 @@ nu = y_meas,k - y*_k - C dx_k - d_k corrects [dx; d], and the QP of ``mpc``
 its nominal plan du = 0 (u = u* over the window), warm from the previous plan shifted.
 Without a deviation it plays u* exactly; on a linear plant without active bounds its
 command is u* plus the finite-horizon LQ law on the deviation. The settings are
-``control.mpc``'s (horizon, weights, observer, solver): the same as the online
-controller's, so that the two differ only by the feedforward. No model run per sample,
-so no preparation: it updates every sample.
+``control.hybrid_mpc`` (horizon, weights, observer, solver), by default ``control.mpc``'s:
+the online controller's, so that the two differ only by the feedforward. No model run
+per sample, so no preparation: it updates every sample.
 """
 from __future__ import annotations
 
@@ -33,13 +33,19 @@ import casadi as ca
 import numpy as np
 
 from .controllers import register
-from .mpc import MPC, MPCModel, describe, feedback_function, inject
+from .mpc import MPC, MPCModel, build_model, describe, feedback_function, inject
 from .observer import disturbance_model
 from .pi import PIGains
 
 
 class HybridMPC(MPC):
     """u* plus receding-horizon control of the deviation from the nominal (the module)."""
+
+    def model_of(self, design) -> MPCModel:
+        """The design model linearized, with ``control.hybrid_mpc`` (default
+        ``control.mpc``)."""
+        control = design.cfg.control
+        return build_model(design, control.hybrid_mpc or control.mpc)
 
     def model_key(self, model: MPCModel) -> str:
         data = np.concatenate([model.A.ravel(), model.B, model.C])
