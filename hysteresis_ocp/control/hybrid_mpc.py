@@ -79,9 +79,9 @@ class HybridMPC(MPC):
         return u_ff + du, e, ca.vertcat(dx_next, d_next, plan[1:], plan[N - 1], du), flag
 
     def describe_gains(self, gains: PIGains, length_m: float, model=None) -> dict:
-        """``control.mpc``'s settings as this controller runs them (every sample, the
-        output scale not estimated: the feedforward is calibrated); {} without the
-        model."""
+        """Its settings (``control.hybrid_mpc``, default ``control.mpc``'s) as it runs
+        them: every sample, the output scale not estimated (the feedforward is
+        calibrated); {} without the model."""
         if model is None:
             return {}
         out = describe(model, 1)
