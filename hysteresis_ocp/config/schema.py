@@ -561,6 +561,10 @@ class Control(Section):
     inverse_pi: InversePI = InversePI()
     mpc: MPC = MPC()
     hybrid_ltv: HybridLTV = HybridLTV()
+    hybrid_mpc: Optional[MPC] = Field(
+        None, description="settings of the MPC perturbation loop (controller hybrid_mpc: "
+        "horizon, weights, observer, solver; its update interval and output scale are "
+        "not used); default: control.mpc's")
 
 
 class PlantConfig(Section):

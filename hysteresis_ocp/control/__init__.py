@@ -11,8 +11,9 @@ from .controllers import CONTROLLERS, Controller, controller, register
 from .inverse_pi import InversePI        # registers inverse_pi
 from .hybrid_ltv import HybridLTV        # registers hybrid_ltv
 from .mpc import MPC                     # registers mpc
+from .hybrid_mpc import HybridMPC        # registers hybrid_mpc
 from .pi import PIGains
 
-__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "Controller", "HybridLTV", "InversePI",
-           "MPC", "PIGains",
+__all__ = ["CONTROLLERS", "ClosedLoop", "ClosedLoopResult", "Controller", "HybridLTV", "HybridMPC",
+           "InversePI", "MPC", "PIGains",
            "controller", "register"]

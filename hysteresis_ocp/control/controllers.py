@@ -15,6 +15,7 @@ module that calls :func:`register` (docs/extending.md).
 ``mpc``         receding-horizon control on the design model with an observer (``mpc``)
 ``hybrid_ltv``  u* plus an LTV LQG perturbation feedback designed along the optimal
                 trajectory (``hybrid_ltv``)
+``hybrid_mpc``  u* plus receding-horizon control of the deviation from the nominal (``hybrid_mpc``)
 ==============  =========================================================================
 """
 from __future__ import annotations
@@ -119,8 +120,10 @@ class Controller:
         u, e, state_next = loop_sample(y_star, y_meas, state, u_ff, gains, dt, self.law)
         return u, e, state_next, 0
 
-    def describe_gains(self, gains: PIGains, length_m: float) -> dict:
-        """The gains for summaries and records, with their units."""
+    def describe_gains(self, gains: PIGains, length_m: float, model=None) -> dict:
+        """The gains for summaries and records, with their units; ``model``: what the
+        controller runs of the design model (``model_of``), for one whose settings are
+        there."""
         return gains.as_dict(length_m)
 
     def law(self, e, state, gains: PIGains, dt: float):

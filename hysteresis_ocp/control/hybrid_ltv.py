@@ -199,8 +199,11 @@ class HybridLTV(Controller):
     def gains(self, gains: PIGains) -> PIGains:
         return ZERO
 
-    def describe_gains(self, gains: PIGains, length_m: float) -> dict:
-        return {"law": "LTV LQG along the optimal trajectory (control.hybrid_ltv)"}
+    def describe_gains(self, gains: PIGains, length_m: float, model=None) -> dict:
+        """The law and, with the model, ``control.hybrid_ltv``'s settings as run (units
+        in the keys)."""
+        law = {"law": "LTV LQG along the optimal trajectory (control.hybrid_ltv)"}
+        return law if model is None else {**law, **model.settings.model_dump()}
 
 
 HYBRID_LTV = register(HybridLTV("hybrid_ltv", "optimal + LTV LQG perturbation",

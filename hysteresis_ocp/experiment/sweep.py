@@ -867,6 +867,7 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
             res = loop.run(ref, gains=law.config_gains(design), controller=ctl, noise=noise,
                            **conditions, **ff)
             io.write_table(out, ctl, res.columns(lead))
+            model = loop.model_for(law, ff["design"])[0] if law.needs_model else None
             record["runs"][ctl] = {
                 "status": "done",
                 "percent_rms_error": res.percent_rms_error(spec.error_on == "measurement", lead),
@@ -875,9 +876,8 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 f"max_abs_{loop.act.column(loop.act.drive_output)}":
                     float(np.max(np.abs(res[loop.act.drive_output]))),
                 "max_abs_u_V": float(np.nanmax(np.abs(res["u"]))),
-                "gains": law.describe_gains(res.gains, design.geometry.length_m),
+                "gains": law.describe_gains(res.gains, design.geometry.length_m, model),
                 "controller_flagged_samples": res.flagged_samples}
-            model = loop.model_for(law, ff["design"])[0] if law.needs_model else None
             if unit.get("setting") is not None:
                 # what the controller knew of the reference: a replayed input was solved
                 # for all of it in advance, whether or not the loop reveals it online; a
@@ -903,11 +903,17 @@ def run_unit(spec_data: dict, source: str, unit: dict, folder: str,
                 cal["uncalibrated"]["open_loop"] = loop.run(
                     ref, nominal.u, controller="open_loop", noise=noise,
                     **conditions).percent_rms_error(spec.error_on == "measurement", lead)
-            if "hybrid" in spec.controllers:
-                res = loop.run(ref, nominal.u, gains=find_controller("hybrid").config_gains(design),
-                               controller="hybrid", noise=noise,
-                               y_nominal=solved["calibration"]["nominal_y_meas"], **conditions)
-                cal["uncalibrated"]["hybrid"] = res.percent_rms_error(
+            for ctl in spec.controllers:     # the hybrid and every other perturbation loop
+                law = find_controller(ctl)
+                if not law.perturbation:
+                    continue
+                inside = ({"design": _cached("design" + _config_key(design),
+                                             lambda: build_plant(design))}
+                          if law.needs_model else {})
+                res = loop.run(ref, nominal.u, gains=law.config_gains(design), controller=ctl,
+                               noise=noise, y_nominal=solved["calibration"]["nominal_y_meas"],
+                               **conditions, **inside)
+                cal["uncalibrated"][ctl] = res.percent_rms_error(
                     spec.error_on == "measurement", lead)
         failed = [c for c, v in record["runs"].items() if v["status"] != "done"]
         record["status"] = "failed" if failed else "done"
