@@ -46,7 +46,7 @@ ocp:
     mu_strategy: adaptive
     options: {}
 control:
-  pi: {K_P_V_per_ppm: 0.01017, integral_time_s: 5.0e-05}
+  pi: {K_P_V_per_ppm: 0.009282, integral_time_s: 5.0e-05}
   hybrid: null
   inverse_pi: {K_P: 0.0, K_I_per_s: 2930.0}
 material:

@@ -59,4 +59,4 @@ ocp:
   weights: {Q_per_m2_s: 3.6e13}  # derived: oty77's 1e12 at 30 um, scaled by (30/5)^2
 
 control:                        # hocp pi-design on pzt-stack-rig.yaml, gain margin 2 (docs/actuators.md)
-  pi: {K_P_V_per_ppm: 0.01017, integral_time_s: 5.0e-5}
+  pi: {K_P_V_per_ppm: 0.009282, integral_time_s: 5.0e-5}

@@ -43,6 +43,6 @@ cases:
   - {frequency_Hz: 1000, periods: 10}
   - {frequency_Hz: 2000, periods: 10}
 sweep:
-  design.control.hybrid.K_P_V_per_ppm: [0.004186, 0.01017]
+  design.control.hybrid.K_P_V_per_ppm: [0.004186, 0.009282]
 error_on: measurement
 noise_seed: 0
