@@ -48,6 +48,10 @@ def test_disturbance_model_and_fundamental():
     dt = 1e-4
     r = np.concatenate([np.zeros(5), 3e-5 * np.sin(2 * np.pi * 300 * dt * np.arange(142))])
     assert fundamental_Hz(r, dt) == pytest.approx(300, rel=1e-8)
+    # about one period on the record: the periodogram's peak in its first bin, the search
+    # kept at positive frequencies
+    one = 3e-5 * np.sin(2 * np.pi * 70 * dt * np.arange(150))
+    assert fundamental_Hz(one, dt) == pytest.approx(70, rel=1e-6)
     Ad = disturbance_dynamics(3, 300.0, dt, up_to_Hz=700.0)
     assert Ad[0, 0] == 1 and not Ad[5:].any()           # the third harmonic is above 700 Hz
     assert np.linalg.eigvals(Ad[1:3, 1:3]) == pytest.approx(

@@ -129,3 +129,16 @@ def test_control_hybrid_mpc_overrides_control_mpc():
     assert m.settings.weights.Rd_per_V2_s == 426.0 and m_mpc.settings.weights.Rd_per_V2_s == 2e-3
     D = np.eye(N) - np.eye(N, k=-1)
     assert np.allclose(m.hessian - m_mpc.hessian, 2 * design.dt * (426.0 - 2e-3) * D.T @ D)
+
+
+def test_a_short_horizon_is_refused_for_mpc_not_for_hybrid_mpc():
+    """hybrid_mpc runs every sample: control.mpc's update interval does not bound its
+    horizon, while mpc's own section is refused."""
+    from hysteresis_ocp.config import load_config, validate_config
+    from hysteresis_ocp.errors import ConfigError
+    data = load_config("oty77-rod.yaml").model_dump()
+    data["control"]["hybrid_mpc"] = {"horizon_samples": 4}
+    assert validate_config(data).control.hybrid_mpc.horizon_samples == 4
+    data["control"]["mpc"] = {"horizon_samples": 4}
+    with pytest.raises(ConfigError, match="update_interval_samples: 5 is beyond horizon_samples 4"):
+        validate_config(data)

@@ -577,3 +577,15 @@ def test_hem_simulate_continues_exactly_from_x_final():
     np.testing.assert_array_equal(second.M, whole.M[20:])
     with pytest.raises(ValueError, match="x0 has 3 fractions, this HEM 32 kernels"):
         hem.simulate(H, 1e-4, x0=np.ones(3))
+
+
+def test_switching_rates_are_the_kernels_in_every_mode():
+    """The likelihoods do not depend on the mode, which only says whether the update uses
+    them: every mode's equal the rate-dependent kernel's (no mode leaves them undefined)."""
+    import dataclasses
+    import casadi as ca
+    He, Hc = ca.DM(1500.0), ca.DM(5e3)
+    ref = [float(r) for r in switching_rates(He, Hc, SHARP)]
+    for mode in ("rate_independent", "reversible"):
+        got = [float(r) for r in switching_rates(He, Hc, dataclasses.replace(SHARP, mode=mode))]
+        assert got == ref

@@ -258,3 +258,29 @@ def test_an_update_interval_beyond_the_horizon_is_refused():
     data["control"]["mpc"] = {"horizon_samples": 8, "update_interval_samples": 9}
     with pytest.raises(ConfigError, match="update_interval_samples: 9 is beyond horizon_samples 8"):
         validate_config(data)
+
+
+def test_a_qp_step_that_is_not_the_optimum_is_flagged():
+    """A reference the QP cannot use (NaN): whatever the solver returns is not the box
+    QP's optimum, and the sample is flagged, the plan kept within the DAC range; a
+    finite reference's step is the optimum and not flagged."""
+    cfg = linear_config()
+    model = mpc.build_model(build_plant(cfg), cfg.control.mpc)
+    update = mpc.feedback_function(model)
+    plan0 = np.linspace(0.01, 0.02, N)
+    zeros = (np.zeros(model.n), 0.0)
+    plan, flag = update(*zeros, plan0, np.zeros(model.n), np.zeros(N), np.zeros(N),
+                        np.full(N, np.nan), 0.0, 1.0)
+    plan = np.array(plan).ravel()
+    assert float(flag) == 1 and np.all(np.abs(plan) <= model.u_bound)
+    plan, flag = update(*zeros, plan0, np.zeros(model.n), np.zeros(N), np.zeros(N),
+                        np.full(N, 1e-7), 0.0, 1.0)
+    assert np.all(np.isfinite(np.array(plan))) and float(flag) == 0
+
+
+def test_an_mpc_without_an_input_weight_is_refused():
+    from hysteresis_ocp.errors import ConfigError
+    data = load_config("oty77-rod.yaml").model_dump()
+    data["control"]["mpc"] = {"weights": {"R_per_V2_s": 0.0, "Rd_per_V2_s": 0.0}}
+    with pytest.raises(ConfigError, match="R_per_V2_s, Rd_per_V2_s: one of them must be > 0"):
+        validate_config(data)

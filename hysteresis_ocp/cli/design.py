@@ -373,7 +373,7 @@ def run_track(args) -> int:
     if res.flagged_samples:
         print(f"hocp track: warning: the controller could not do what it computed in "
               f"{res.flagged_samples} samples (inverse_pi: an inversion at its field bound; "
-              "mpc: the command at the DAC range)", file=sys.stderr)
+              "mpc and hybrid_mpc: the command at the DAC range or a QP step short of its optimum)", file=sys.stderr)
     if not args.quiet:
         print(f"wrote {folder.path}/: track.csv/.mat, summary.json, track.png ({controller} on "
               f"{plant.name}: error {summary['percent_rms_error_measured']:.3g} % measured, "

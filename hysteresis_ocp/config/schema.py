@@ -460,6 +460,15 @@ class MPCWeights(Section):
     Rd_per_V2_s: float = bounded(0, 1e30, "weight on the command's change between samples, "
                                  "1/(V^2 s); at most 1e30", default=1e-3)
 
+    @model_validator(mode="after")
+    def _input_weighed(self):
+        # without an input weight the QP's Hessian is singular where the input does not
+        # reach the output within the horizon
+        if self.R_per_V2_s <= 0 and self.Rd_per_V2_s <= 0:
+            raise ValueError("R_per_V2_s, Rd_per_V2_s: one of them must be > 0 (the QP's "
+                             "Hessian is singular without an input weight)")
+        return self
+
 
 class MPCObserver(Section):
     """The observer's noise model, from which its steady Kalman gain is computed on the
@@ -514,6 +523,15 @@ class MPC(Section):
         return self
 
 
+class HybridMPC(MPC):
+    """The MPC perturbation loop's settings (controller hybrid_mpc): control.mpc's, of
+    which it runs every sample (its update interval and output scale are not used)."""
+
+    @model_validator(mode="after")
+    def _update_within_horizon(self):        # no update interval: nothing to check
+        return self
+
+
 class HybridLTV(Section):
     """The perturbation feedback of controller hybrid_ltv: LQG gains designed along the
     optimal trajectory of the design model, linearized there (an LTV LQR and an LTV
@@ -561,7 +579,7 @@ class Control(Section):
     inverse_pi: InversePI = InversePI()
     mpc: MPC = MPC()
     hybrid_ltv: HybridLTV = HybridLTV()
-    hybrid_mpc: Optional[MPC] = Field(
+    hybrid_mpc: Optional[HybridMPC] = Field(
         None, description="settings of the MPC perturbation loop (controller hybrid_mpc: "
         "horizon, weights, observer, solver; its update interval and output scale are "
         "not used); default: control.mpc's")

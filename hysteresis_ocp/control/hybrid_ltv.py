@@ -83,7 +83,9 @@ def fundamental_Hz(reference: np.ndarray, dt: float) -> float:
                              np.ones(r.size)])
         return float(np.sum((r - X @ np.linalg.lstsq(X, r, rcond=None)[0]) ** 2))
 
-    found = minimize_scalar(residual, bounds=(coarse - 2 * step, coarse + 2 * step),
+    # within half a bin of the unpadded record (64 padded bins): the peak of a record of
+    # a few periods sits that far off by the leakage of the negative frequency
+    found = minimize_scalar(residual, bounds=(max(coarse - 32 * step, step / 2), coarse + 32 * step),
                             method="bounded", options={"xatol": 1e-10 * coarse})
     return float(found.x)
 

@@ -52,6 +52,8 @@ SOLVER_OPTIONS = {
                       "max_iter": 10000}},
     "qpoases": {"printLevel": "none"},
 }
+#: how far (V) one projected gradient step may move a QP step that counts as optimal
+KKT_TOLERANCE_V = 1e-6
 
 
 @dataclass(frozen=True)
@@ -271,7 +273,8 @@ def feedback_function(model: MPCModel, nominal: bool = False) -> ca.Function:
     """mpc_feedback(x, d, plan, x_b, u_b, y_b, r, u_prev, s[, u_nom]) -> (plan, flag): the
     QP step on the plan at the corrected estimate (x, d), the predicted measurements
     linearized about the base (x_b, u_b, y_b) by Phi and G and scaled by the output scale
-    s. flag: the first command at the DAC bound. ``nominal``: the plan is a deviation
+    s. flag: the first command at the DAC bound, or a QP step that is not the QP's
+    optimum to ``KKT_TOLERANCE_V`` (a non-finite one: the shifted plan kept). ``nominal``: the plan is a deviation
     from a nominal input u_nom (held over the horizon for the DAC bounds: u_nom + plan
     within the range), which then is a further input."""
     n, N, w = model.n, model.N, model.settings.weights
@@ -293,8 +296,17 @@ def feedback_function(model: MPCModel, nominal: bool = False) -> ca.Function:
     tracking = 2 * model.plant.dt * w.Q_per_m2_s * model.G.T @ model.G
     H = ca.DM(model.hessian - tracking) + s ** 2 * ca.DM(tracking)
     delta = qp_solver(model)(h=H, g=g, lbx=lo - plan, ubx=hi - plan)["x"]
-    new = ca.fmin(ca.fmax(plan + delta, lo), hi)     # the solver's tolerance, not a change
-    flag = ca.fabs(u_nom + new[0]) >= model.u_bound * (1 - 1e-9)
+    # the solver raises no error inside the loop's graph: its step is checked here. A
+    # non-finite one keeps the shifted plan (NaN - NaN is not 0); a finite one must be
+    # the box QP's optimum, a fixed point of the projected gradient step
+    finite = ca.sum1(delta - delta) == 0
+    lb, ub = lo - plan, hi - plan
+    alpha = 1 / float(np.max(np.diag(model.hessian)))
+    moved = delta - ca.fmin(ca.fmax(delta - alpha * (ca.mtimes(H, delta) + g), lb), ub)
+    optimal = ca.logic_and(finite, ca.mmax(ca.fabs(moved)) <= KKT_TOLERANCE_V)
+    new = ca.if_else(finite, ca.fmin(ca.fmax(plan + delta, lo), hi), plan)  # clip: the
+    flag = ca.logic_or(ca.logic_not(optimal),                               # tolerance
+                       ca.fabs(u_nom + new[0]) >= model.u_bound * (1 - 1e-9))
     names = ["x", "d", "plan", "x_b", "u_b", "y_b", "r", "u_prev", "s", "u_nom"]
     args = [x, d, plan, x_b, u_b, y_b, r, u_prev, s, u_nom]
     step = ca.Function("mpc_feedback", args, [new, flag], names, ["plan_next", "flag"])

@@ -1,5 +1,5 @@
 """References beyond the sine: a band-limited random reference for controllers that see
-it only online (issue 23's second setting; docs/control.md, "Three settings").
+it only online (docs/control.md, "Three settings").
 
 The signal is a random-phase multisine: every frequency of the record's grid j / T
 (T = n dt, the record's length) inside the band, with equal amplitudes and phases drawn

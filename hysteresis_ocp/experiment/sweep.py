@@ -302,6 +302,9 @@ def _check_case(u: dict, design: PlantConfig, plant: PlantConfig, where: str) ->
         check_amplitude(u["amplitude_m"], 1.0, plant.geometry.length_m,
                         f"{where}: amplitude_m", "m")
     else:
+        if len(stage_configs(design)) > 1:
+            raise ConfigError(f"{where}: random: a design with continuation stages (ocp."
+                              "continuation_widths_A_per_m) solves sine references only")
         try:
             r = case_reference(u, 1.0 / rate)
         except InputError as exc:
@@ -723,10 +726,7 @@ def _solve_design(design: PlantConfig, problem, unit: dict, warm=None):
     """(result, transcription or None): the optimal solve as the design config says
     (a continuation in the smoothing first, if it has stages), warm from ``warm`` =
     (result, transcription) of a problem of the same shape if given."""
-    if len(stage_configs(design)) > 1:
-        if unit.get("reference") is not None:
-            raise ConfigError("random: a design with continuation stages (ocp."
-                              "continuation_widths_A_per_m) solves sine references only")
+    if len(stage_configs(design)) > 1:          # (sine references only: _check_case)
         return solve_with_continuation(design, unit["frequency_Hz"], unit["amplitude_m"],
                                        unit["periods"]).result, None
     if warm is not None and warm[1] is not None:     # (the transcription checks the shape)

@@ -112,9 +112,10 @@ def log_inverse_erfcx_args(He, Hc, p: KernelParameters):
 
 
 def switching_rates(He, Hc, p: KernelParameters):
-    """Likelihoods (p(+-), p(-+)) in 1/s."""
-    g1, g2 = _inverse_erfcx(He, Hc, p)
-    return p.rate_prefactor * g1, p.rate_prefactor * g2
+    """Likelihoods (p(+-), p(-+)) in 1/s (in every mode: the rates are the kernel's,
+    whether or not its update uses them)."""
+    (a1, h1, _), (a2, h2, _), _, _, _ = _inverse_parts(He, Hc, p)
+    return p.rate_prefactor * a1 * h1, p.rate_prefactor * a2 * h2
 
 
 def fraction_step(x, He, Hc, dt, p: KernelParameters):

@@ -47,7 +47,7 @@ def _field_scale(cfg: ActuatorConfig) -> float:
     return 1e3
 
 
-# what hocp fit --params may estimate (plant.fittable)
+# the config keys a parameter fit may estimate (plant.fittable)
 FITTABLE: dict[str, Fittable] = {
     "material.coercive.median_A_per_m": Fittable("log", "material.coercive.type=lognormal"),
     "material.coercive.sigma": Fittable("log", "material.coercive.type=lognormal"),

@@ -148,7 +148,8 @@ class Plant(ABC):
     #: never see them (the design model does not know the load). Empty: none; such a
     #: plant's ``substep`` takes no disturbance argument
     disturbances: tuple[str, ...] = ()
-    #: the config keys ``hocp fit --params`` may estimate (``plant.fittable``)
+    #: the config keys a parameter fit (``hysteresis_ocp.fit``) may estimate
+    #: (``plant.fittable``)
     fittable: dict = {}
 
     def __init__(self, cfg: PlantConfig, quantize: bool = True, compiled: bool = True,

@@ -1,5 +1,6 @@
-"""What a plant type lets ``hocp fit --params`` estimate: config key paths, each with how
-it is scaled in the fit, its bounds and the config condition under which it exists.
+"""What a plant type lets a parameter fit (``hysteresis_ocp.fit``) estimate: config key
+paths, each with how it is scaled in the fit, its bounds and the config condition under
+which it exists.
 
 A plant type declares them as its ``Plant.fittable`` (a dict key path -> :class:`Fittable`);
 the fit (``hysteresis_ocp.fit``) reads nothing else about the type. Positive quantities

@@ -43,7 +43,7 @@ OUTPUTS = ("V_dac", "V_amp", "V_drive", "H", "M", "y", "y_meas", "i_meas", "char
 # the coil's 1 A/m on its 1e5 A/m
 CHARGE_RESIDUAL_LIMIT = 10.0
 CHARGE_RESIDUAL_REPORTED = 1e-2
-# what hocp fit --params may estimate (plant.fittable): every positive datasheet or rig
+# the config keys a parameter fit may estimate (plant.fittable): every positive datasheet or rig
 # quantity the step reads, within a factor of 10 of the start (datasheet tolerances are
 # percent; a factor beyond 10 is another component)
 _LOG10 = Fittable("log", bound=10.0)
