@@ -124,3 +124,12 @@ def test_the_ltv_loop_rejects_a_small_perturbation_of_the_design_model(small):
     assert rms["hybrid_ltv"] < 0.1 * rms["open_loop"]          # 0.046 measured
     whole = {c: np.sqrt(np.mean(e ** 2)) for c, e in err.items()}
     assert whole["hybrid_ltv"] < 0.2 * whole["open_loop"]      # 0.087
+
+
+def test_a_harmonic_at_the_limit_is_modelled_whichever_side_the_fit_lands():
+    """f0 comes from a fit: 200 Hz to within 1e-9 either way keeps the 10th harmonic of a
+    2 kHz limit (the model does not jump with the fit's last digits)."""
+    dt = 1e-4
+    for f0 in (200.0 * (1 - 1e-9), 200.0, 200.0 * (1 + 1e-9)):
+        Ad = disturbance_dynamics(12, f0, dt, up_to_Hz=2000.0)
+        assert Ad[19:21, 19:21].any() and not Ad[21:].any()     # 10th in, 11th out

@@ -98,7 +98,8 @@ def disturbance_dynamics(harmonics: int, f0_Hz: float, dt: float, up_to_Hz: floa
     Ad = np.zeros((nd, nd))
     Ad[0, 0] = 1.0
     for h in range(1, harmonics + 1):
-        if h * f0_Hz > min(up_to_Hz, 0.5 / dt) or f0_Hz <= 0:
+        # (a harmonic at the limit itself is in: f0 is fitted, within 1e-8 of it)
+        if h * f0_Hz > min(up_to_Hz, 0.5 / dt) * (1 + 1e-8) or f0_Hz <= 0:
             continue
         c, s = np.cos(2 * np.pi * h * f0_Hz * dt), np.sin(2 * np.pi * h * f0_Hz * dt)
         Ad[2 * h - 1:2 * h + 1, 2 * h - 1:2 * h + 1] = [[c, -s], [s, c]]
