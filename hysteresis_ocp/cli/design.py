@@ -23,7 +23,6 @@ from ..plant import build_plant
 from .common import add_output_options, check_positive, read_dac_csv, rig_limits, warn_limits
 
 
-
 def _config_options(p) -> None:
     p.add_argument("--config", metavar="PATH", default=None,
                    help="design config (YAML): its control.pi gains are 'the paper's'; "
@@ -373,7 +372,8 @@ def run_track(args) -> int:
     if res.flagged_samples:
         print(f"hocp track: warning: the controller could not do what it computed in "
               f"{res.flagged_samples} samples (inverse_pi: an inversion at its field bound; "
-              "mpc and hybrid_mpc: the command at the DAC range or a QP step short of its optimum)", file=sys.stderr)
+              "mpc and hybrid_mpc: the command at the DAC range or a QP step short of its "
+              "optimum)", file=sys.stderr)
     if not args.quiet:
         print(f"wrote {folder.path}/: track.csv/.mat, summary.json, track.png ({controller} on "
               f"{plant.name}: error {summary['percent_rms_error_measured']:.3g} % measured, "
