@@ -6,33 +6,26 @@ datasheet quantities of :func:`hysteresis_ocp.hem.from_ferroelectric`, the field
 """
 from __future__ import annotations
 
-from typing import Annotated, Literal, Optional
+from typing import ClassVar, Literal, Optional
 
 from pydantic import Field, model_validator
 
-from .schema import CONFIG_TYPES, PlantConfig, Protocol, Section, bounded, check_grid
+from .schema import (CONFIG_TYPES, PlantConfig, Protocol, QuadratureGrid, Section, bounded,
+                     field_window_type)
 
 # the stack's field: 1e9 V/m (1 MV/mm) is beyond every dielectric's breakdown strength
 MAX_E_FIELD = 1e9
 
 
-class FerroGrid(Section):
-    n_coercive: int = Field(ge=1, le=400, description="quadrature points in E_c; with "
-                            "n_interaction at most 1e4 kernels")
-    n_interaction: int = Field(ge=1, le=400, description="quadrature points in E_I")
-    field_window_V_per_m: Optional[Annotated[
-            list[Annotated[float, Field(ge=-MAX_E_FIELD, le=MAX_E_FIELD)]],
-            Field(min_length=2, max_length=2)]] = Field(
+class FerroGrid(QuadratureGrid):
+    window_key: ClassVar[str] = "field_window_V_per_m"
+    field_window_V_per_m: field_window_type(MAX_E_FIELD) = Field(
         None, description="[low, high] field in the layers (bias included) the stack stays "
         "in, V/m, within +-1e9 V/m (beyond any breakdown strength); kernels that cannot "
         "switch there are frozen out of the state. null: every kernel is a state")
     window_margin_widths: float = bounded(0, 1000, "kernels within this many switching "
                                           "widths of the window stay states", low_open=True,
                                           default=6.0)
-
-    @model_validator(mode="after")
-    def _check(self):
-        return check_grid(self, "field_window_V_per_m")
 
 
 class FerroMaterial(Section):

@@ -6,7 +6,7 @@ unknown keys, so a typo is an error and not a silently ignored setting.
 """
 from __future__ import annotations
 
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, ClassVar, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -90,13 +90,37 @@ Density = Annotated[Union[LogNormalDensity, NormalDensity, TabulatedDensity],
                     Field(discriminator="type")]
 
 
-class Grid(Section):
-    n_coercive: int = Field(ge=1, le=400, description="quadrature points in Hc; with "
-                            "n_interaction at most 1e4 kernels (MAX_KERNELS)")
-    n_interaction: int = Field(ge=1, le=400, description="quadrature points in HI")
-    field_window_A_per_m: Optional[Annotated[
-            list[Annotated[float, Field(ge=-MAX_FIELD, le=MAX_FIELD)]],
-            Field(min_length=2, max_length=2)]] = Field(
+def field_window_type(bound: float):
+    """A quadrature grid's field window: null, or [low, high] within +-``bound``."""
+    return Optional[Annotated[list[Annotated[float, Field(ge=-bound, le=bound)]],
+                              Field(min_length=2, max_length=2)]]
+
+
+class QuadratureGrid(Section):
+    """The HEM's quadrature grid in the coercive and interaction fields; a subclass adds
+    its field window under the key ``window_key`` (with the field's unit)."""
+
+    window_key: ClassVar[str]
+    n_coercive: int = Field(ge=1, le=400, description="quadrature points in the coercive "
+                            "field; with n_interaction at most 1e4 kernels (MAX_KERNELS)")
+    n_interaction: int = Field(ge=1, le=400, description="quadrature points in the "
+                               "interaction field")
+
+    @model_validator(mode="after")
+    def _window(self):
+        w = getattr(self, self.window_key)
+        if w is not None and not w[0] < w[1]:
+            raise ValueError(f"{self.window_key} must be [low, high] with low < high")
+        n = self.n_coercive * self.n_interaction
+        if n > MAX_KERNELS:
+            raise ValueError(f"n_coercive x n_interaction is {n} kernels; at most "
+                             f"{MAX_KERNELS} (each is a state integrated at every plant step)")
+        return self
+
+
+class Grid(QuadratureGrid):
+    window_key: ClassVar[str] = "field_window_A_per_m"
+    field_window_A_per_m: field_window_type(MAX_FIELD) = Field(
         None, description="[low, high] applied field (bias included) the actuator stays in, "
         "within +-1e7 A/m (beyond any magnet's field); kernels that cannot switch there are "
         "frozen out of the state. A run that leaves the window is an error. null: every "
@@ -106,23 +130,6 @@ class Grid(Section):
                                           "(1000 of the design's 1 kA/m widths is 1e6 A/m, "
                                           "wider than the fields an actuator sees)",
                                           low_open=True, default=6.0)
-
-    @model_validator(mode="after")
-    def _window(self):
-        return check_grid(self, "field_window_A_per_m")
-
-
-def check_grid(grid, window_key: str):
-    """A quadrature grid's window (key ``window_key``) ordered and its kernels within
-    MAX_KERNELS; the grid itself, for a model validator."""
-    w = getattr(grid, window_key)
-    if w is not None and not w[0] < w[1]:
-        raise ValueError(f"{window_key} must be [low, high] with low < high")
-    n = grid.n_coercive * grid.n_interaction
-    if n > MAX_KERNELS:
-        raise ValueError(f"n_coercive x n_interaction is {n} kernels; at most {MAX_KERNELS} "
-                         "(each is a state integrated at every plant step)")
-    return grid
 
 
 class Material(Section):
